@@ -1,17 +1,55 @@
 """FLIP wind solver: ms per step and per stage on empty wind boxes (uniform inflow, open
-outflow, 8 particles per cell), at three sizes, after warm-up; medians over steps.
-Reference peer (issue 5): mantaflow at ~75 ms/step for 64 x 32 x 32 on these 2 cores."""
+outflow, 8 particles per cell) at three sizes, after warm-up, medians over steps; peak
+memory per particle; and seconds per frame of the coupled 18-tree stand.
 
+Reference peer (issue 5): mantaflow at ~75 ms/step for 64 x 32 x 32 and ~690 ms/step
+for 128 x 64 x 64 (390 MB) on these 2 cores; the thesis's stand took 4 s per frame in
+Houdini. Each box runs in its own process so that its peak resident memory is its own.
+"""
+
+import json
+import resource
 import statistics
+import subprocess
+import sys
 import time
+from pathlib import Path
+from tempfile import TemporaryDirectory
 
-import numpy as np
+ROOT = Path(__file__).resolve().parents[1]
+SIZES = (((32, 16, 16), 20), ((64, 32, 32), 10), ((128, 64, 64), 5))
 
-from treewind.physics.flip import FlipParameters, FlipWind
-from treewind.physics.wind import PrescribedWind, Profile
+STAND = """
+seed: 0
+time: {fps: 24, duration: 2.0, cfl: 1.0, max_substeps: 8}
+domain: {size: [96.0, 48.0, 32.0], cell: 1.6, particles_per_cell: 8, lateral: periodic}
+wind:
+  model: flip
+  profile: {type: log, roughness_length: 0.1, reference_height: 10.0}
+  event: [{t: 0.0, speed: 12.0}, {t: 1.0, speed: 15.0}]
+  prescribed_tke: 1.0
+coupling: {two_way: true}
+branches: {twist_stiffness_ratio: 1.0}
+stand:
+  layout: jittered
+  rows: 3
+  cols: 6
+  spacing: [8.0, 8.0]
+  jitter: 1.0
+  origin: [24.0, -20.0]
+  tree: {source: weberpenn, species: quaking_aspen}
+output: {cache: {enabled: false}}
+"""
 
 
-def _one(shape, steps):
+def _box(shape, steps) -> dict:
+    """One empty box, in this process: medians per step and per stage, peak memory."""
+    import numpy as np
+
+    from treewind.physics.flip import FlipParameters, FlipWind
+    from treewind.physics.wind import PrescribedWind, Profile
+
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     wind = PrescribedWind([0.0], [5.0], Profile(kind="uniform"))
     params = FlipParameters(origin=(0.0, -shape[1] / 2, 0.0), size=shape, cell=1.0, seed=0)
     flip = FlipWind(params, wind)
@@ -20,36 +58,85 @@ def _one(shape, steps):
         dt = flip.cfl_dt(1.0)
         flip.step(dt, t)
         t += dt
-    times = []
+    times, stages = [], []
     for _ in range(steps):
         dt = flip.cfl_dt(1.0)
+        flip.stage_seconds.clear()
         t0 = time.perf_counter()
         flip.step(dt, t)
         times.append(time.perf_counter() - t0)
+        stages.append(dict(flip.stage_seconds))
         t += dt
-    return flip, statistics.median(times), min(times)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 - before
+    n = flip.particle_count
+    median = statistics.median(times)
+    return {
+        "benchmark": f"FLIP step {shape[0]}x{shape[1]}x{shape[2]}, {n:,} particles",
+        "median_s": median,
+        "min_s": min(times),
+        "repeats": steps,
+        "rate": f"{n / median / 1e6:.2f} M particle-steps/s;"
+        f" peak memory {peak / n:.0f} B/particle ({peak / 2**20:.0f} MiB);"
+        f" PCG {flip.last_iterations} iterations",
+        "stages_ms": {k: 1e3 * statistics.median(s[k] for s in stages) for k in stages[0]},
+        "particles": n,
+        "peak_bytes": peak,
+        "persistent_bytes_per_particle": flip.particles.nbytes,
+        "pcg_iterations": int(np.int64(flip.last_iterations)),
+    }
+
+
+def _stand() -> dict:
+    from treewind.config import parse_config
+    from treewind.simulation import Simulation
+
+    config = parse_config(STAND)
+    with TemporaryDirectory() as tmp:
+        sim = Simulation(config, Path(tmp) / "warm")
+        sim.run(frames=1)  # warm-up
+        sim = Simulation(config, Path(tmp) / "timed")
+        t0 = time.perf_counter()
+        frames = sim.run()
+        elapsed = time.perf_counter() - t0
+    per_frame = {k: v / frames for k, v in sim.stage_time.items() if v > 0}
+    return {
+        "benchmark": f"coupled 18-tree aspen stand, 1.6 m grid, 12-15 m/s ({frames} frames,"
+        f" {sim.substeps} substeps/frame, {sim.forest.segment_count:,} segments,"
+        f" {sim.flip.particle_count:,} particles)",
+        "median_s": elapsed / frames,
+        "min_s": elapsed / frames,
+        "repeats": frames,
+        "rate": f"{elapsed / frames:.2f} s/frame (thesis: 4 s/frame in Houdini); per frame: "
+        + ", ".join(f"{k} {v:.2f} s" for k, v in per_frame.items()),
+        "stages_s_per_frame": per_frame,
+    }
 
 
 def run() -> list[dict]:
     rows = []
-    for shape, steps in (((32, 16, 16), 20), ((64, 32, 32), 10)):
-        flip, median, best = _one(shape, steps)
-        n = flip.particle_count
-        memory = sum(a.nbytes for a in (flip.position, flip.velocity))
-        rows.append(
-            {
-                "benchmark": f"FLIP step {shape[0]}x{shape[1]}x{shape[2]}, {n:,} particles",
-                "median_s": median,
-                "min_s": best,
-                "repeats": steps,
-                "rate": f"{n / median / 1e6:.2f} M particle-steps/s; particle arrays"
-                f" {memory / n:.0f} B/particle; PCG {flip.last_iterations} iterations",
-            }
+    for shape, steps in SIZES:
+        out = subprocess.run(
+            [sys.executable, __file__, "box", json.dumps([shape, steps])],
+            capture_output=True,
+            text=True,
+            check=True,
         )
+        row = json.loads(out.stdout.strip().splitlines()[-1])
+        row["rate"] += "; stages ms: " + ", ".join(
+            f"{k} {v:.1f}" for k, v in row["stages_ms"].items()
+        )
+        rows.append(row)
+    small, large = rows[0], rows[-1]
+    growth = (large["median_s"] / small["median_s"]) / (large["particles"] / small["particles"])
+    rows[-1]["rate"] += f"; cost/particle vs 32x16x16: {growth:.2f}x"
+    rows.append(_stand())
     return rows
 
 
 if __name__ == "__main__":
-    np.set_printoptions(precision=3)
-    for row in run():
-        print(row)
+    if len(sys.argv) == 3 and sys.argv[1] == "box":
+        shape, steps = json.loads(sys.argv[2])
+        print(json.dumps(_box(tuple(shape), steps)))
+    else:
+        for row in run():
+            print(row)

@@ -60,6 +60,25 @@ def test_free_stream_stays_uniform(lateral):
     assert np.abs(flip.v).max() < 0.01 * U0 and np.abs(flip.w).max() < 0.01 * U0
 
 
+@pytest.mark.parametrize("transfer", ["flip", "apic"])
+def test_log_law_inflow_holds_across_the_box(transfer):
+    """A log-law inflow (z0 = 0.05 m, 10 m reference) with the ground's drag on stays
+    within 5% of itself across the box after 200 steps (issue 5): at every x station
+    the mean profile (the lateral mean at each height, as a wind profile is defined)
+    is compared with the inflow face's. Without the ground's drag the slip ground and
+    the transfers' numerical diffusion speed the first layer up by about 25% (FLIP)."""
+    profile = Profile(kind="log", roughness_length=0.05, reference_height=10.0)
+    flip = run(box(profile=profile, size=(48.0, 8.0, 16.0), transfer=transfer), 200)
+    inflow = flip.u[0].mean(axis=0)  # (nz,)
+    mean_profiles = flip.u[1:].mean(axis=1)  # (nx, nz)
+    assert np.abs(mean_profiles / inflow - 1.0).max() < 0.05
+    # the drag is what holds it: off, the first layer runs away from the log law
+    loose = run(
+        box(profile=profile, size=(48.0, 8.0, 16.0), transfer=transfer, ground_drag=False), 200
+    )
+    assert np.abs(loose.u[1:].mean(axis=1) / loose.u[0].mean(axis=0) - 1.0).max() > 0.05
+
+
 def test_particle_count_stays_in_band():
     """With inflow and outflow the particle count stays within 10% of the target over
     500 steps (reseeding sparse cells, thinning crowded ones)."""
@@ -108,6 +127,27 @@ def test_porous_block_exchanges_momentum_equally():
     np.testing.assert_allclose(force[0], lost, rtol=1e-12)
     assert force[0, 0] > 0  # the wind pushes the block downwind
     assert weight[0] > 0 and sampled[0, 0] == pytest.approx(U0)  # sampled before the drag
+
+
+def test_overlapping_spheres_add_their_drag_and_share_it():
+    """Overlapping proxies [Selino 2011, §3.3; issue 5: one drag per particle, from the
+    local frontal area density]: a particle inside two spheres takes one drag with the
+    sum of their k, so two coincident spheres of k act as one sphere of 2k, and the
+    momentum it loses goes to their segments in proportion to k (1 : 3 here)."""
+    centre = np.array([[6.0, 0.0, 4.0]])
+    drag = []
+    for centres, k, seg, segments in (
+        (centre, np.array([2.0]), np.array([0]), 1),
+        (np.repeat(centre, 2, axis=0), np.array([0.5, 1.5]), np.array([0, 1]), 2),
+    ):
+        flip = box(seed=3)
+        radii = np.full(len(centres), 1.5)
+        force, _, _ = flip.couple(
+            centres, radii, seg, k, np.zeros((segments, 3)), 0.1, True, segments, 1.225
+        )
+        drag.append(force)
+    np.testing.assert_allclose(drag[1].sum(axis=0), drag[0][0], rtol=1e-12)
+    np.testing.assert_allclose(drag[1][1], 3.0 * drag[1][0], rtol=1e-12)
 
 
 def test_porous_block_slows_the_flow_inside_and_keeps_mass():

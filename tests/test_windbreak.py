@@ -9,12 +9,13 @@ against field measurements of shelterbelts [VALIDATION.md, Windbreaks]:
   back to 0.9 u0 by 30 H.
 - Heisler & DeWalle 1988: a more porous belt gives a shallower minimum.
 
-The belt: height H = 2 m, depth 1 m, filled with overlapping spheres (one drag per
-particle, so a uniform porous block). Its resistance comes from its optical porosity
-beta through the thin-screen closure k_r = (1 - beta) / beta^2, a common form for
-perforated screens; the drag constant per sphere is then k = 1/2 k_r / depth (with
-permeability 0.5: the plain drag). The restorative force [Selino 2011, §3.4] relaxes
-the wake with a time scale of 6 s (about 15 H of travel at 5 m/s).
+The belt: height H = 2 m, depth 1 m, filled with overlapping spheres on a lattice.
+Its resistance comes from its optical porosity beta through the thin-screen closure
+k_r = (1 - beta) / beta^2, a common form for perforated screens: the belt's drag
+constant is k = 1/2 k_r / depth (with permeability 0.5: the plain drag). A particle
+takes the sum of the k of the spheres containing it (kernels/coupling.py), so each
+sphere carries its share, k times lattice cell volume / sphere volume. The restorative
+force [Selino 2011, §3.4] relaxes the wake with a time scale of 6 s (about 15 H of travel at 5 m/s).
 """
 
 import numpy as np
@@ -41,8 +42,10 @@ def wake(beta, steps=360):
     centres = np.stack(np.meshgrid(xs, ys, zs, indexing="ij"), -1).reshape(-1, 3)
     s = len(centres)
     resistance = (1 - beta) / beta**2
-    k = np.full(s, 0.5 * resistance / DEPTH)
-    radii, segment = np.full(s, 0.9 * spacing), np.zeros(s, dtype=np.int64)
+    radius = 0.9 * spacing
+    share = spacing**3 / (4.0 / 3.0 * np.pi * radius**3)
+    k = np.full(s, 0.5 * resistance / DEPTH * share)
+    radii, segment = np.full(s, radius), np.zeros(s, dtype=np.int64)
     probe_x = np.arange(X_BELT + DEPTH, LENGTH, CELL)
     probes = np.column_stack([probe_x, np.zeros_like(probe_x), np.full_like(probe_x, H / 2)])
     t, samples = 0.0, []

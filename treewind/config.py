@@ -209,6 +209,11 @@ class WindConfig(StrictModel):
         description="Time scale in s relaxing slow particles toward the mean flow"
         " [Selino 2011, §3.4].",
     )
+    ground_drag: bool = Field(
+        True,
+        description="With a log profile, the rough ground's drag holds the first layer at"
+        " the log law (the coarse wind has no eddy viscosity to do it).",
+    )
     transfer: Literal["flip", "apic"] = Field(
         "flip", description="Particle-grid transfer: flip (FLIP/PIC blend) or apic (affine)."
     )

@@ -73,6 +73,7 @@ class Plan:
     branch_model: str
     particles: int = 0
     substeps_needed: int = 0
+    wind_steps: int = 0  #: FLIP steps per frame (0: prescribed wind)
 
     def describe(self) -> str:
         rows = [
@@ -93,7 +94,7 @@ class Plan:
                 "particles",
                 "none (prescribed wind)"
                 if self.wind_model == "prescribed"
-                else f"{self.particles:,}",
+                else f"{self.particles:,} ({self.wind_steps} wind steps per frame)",
             ),
             ("wind / branches", f"{self.wind_model} / {self.branch_model}"),
             ("memory (estimate)", f"{self.memory_mb:,.0f} MB"),
@@ -152,7 +153,17 @@ class Simulation:
         s = b.streamlining
         self.vogel = s.vogel_exponent if s.enabled else 0.0
         self.stage_time = {
-            k: 0.0 for k in ("wind", "coupling", "flip", "noise", "drag", "branches", "output")
+            k: 0.0
+            for k in (
+                "kinematics",
+                "wind",
+                "coupling",
+                "flip",
+                "noise",
+                "drag",
+                "branches",
+                "output",
+            )
         }
         self.flip = None
         if config.wind.model == "flip":
@@ -193,6 +204,7 @@ class Simulation:
             flip_ratio=w.flip_ratio,
             pressure_rtol=w.pressure_tolerance,
             restoring_time=w.restoring_time,
+            ground_drag=w.ground_drag,
             seed=seed,
         )
         self.flip = FlipWind(params, self.wind)
@@ -241,14 +253,22 @@ class Simulation:
             # the air's drag on a segment is the physical one times (1 - phi) / phi
             phi = min(max(config.coupling.permeability, 1e-6), 1.0)
             rate *= max(1.0, (1.0 - phi) / phi)
-        needed = int(np.ceil(rate / (self.fps * DRAG_STEP_LIMIT)))
+        needed = max(1, int(np.ceil(rate / (self.fps * DRAG_STEP_LIMIT))))
+        cap = config.time.max_substeps
+        self.wind_substeps = 1
         if config.wind.model == "flip":
-            # CFL: particles move at most time.cfl cells per substep (1.5: speed-ups
-            # around obstacles)
+            # CFL: particles move at most time.cfl cells per wind step (1.5: speed-ups
+            # around obstacles). The wind steps every `ratio` branch substeps; the branch
+            # substeps between two wind steps share its coupling (the same impulse).
             cfl_dt = config.time.cfl * config.domain.cell / max(1.5 * speed, 1e-6)
-            needed = max(needed, int(np.ceil(1.0 / (self.fps * cfl_dt))))
+            wind = int(np.clip(np.ceil(1.0 / (self.fps * cfl_dt)), 1, cap))
+            ratio = int(np.ceil(needed / wind))
+            needed = max(needed, wind)
+            self.wind_substeps = wind
+            self.substeps_needed = needed
+            return wind * max(1, min(ratio, cap // wind))
         self.substeps_needed = needed
-        return int(np.clip(needed, 1, config.time.max_substeps))
+        return int(np.clip(needed, 1, cap))
 
     def _tip_segments(self) -> np.ndarray:
         has_child = np.zeros(self.forest.segment_count, dtype=bool)
@@ -282,6 +302,7 @@ class Simulation:
             branch_model=self.config.branches.model,
             particles=self.flip.particle_count if self.flip is not None else 0,
             substeps_needed=self.substeps_needed,
+            wind_steps=self.wind_substeps if self.flip is not None else 0,
         )
 
     def _flip_bytes(self) -> int:
@@ -342,6 +363,7 @@ class Simulation:
             "frames_planned": self.config.time.frame_count,
             "frames_written": frames_written,
             "substeps_per_frame": self.substeps,
+            "wind_steps_per_frame": self.wind_substeps if self.flip is not None else 0,
             "wall_time_s": {k: round(v, 4) for k, v in self.stage_time.items()},
             "started": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(started)),
             "updated": time.strftime("%Y-%m-%dT%H:%M:%S"),
@@ -417,18 +439,22 @@ class Simulation:
         h = self.dt
         peak = np.zeros(f.tree_count)
         force = np.empty((f.segment_count, 3))
+        every = self.substeps // self.wind_substeps  # branch substeps per wind step
+        air_force = None
         for s in range(self.substeps):
             t = (frame - 1) / self.fps + s * h
             clock = time.perf_counter()
             mid = self._mid()
             velocity = d.point_velocity(mid)
-            air_force = None
+            clock = self._lap("kinematics", clock)
             if self.flip is None:
                 # --- 1. wind event: the prescribed mean wind at each segment ---
                 mean = self.wind.velocity(mid, t)
                 clock = self._lap("wind", clock)
-            else:
+            elif s % every == 0:
                 # --- 2. particle forces in the proxy spheres; 5. branch sampling ---
+                # (once per wind step; the air's impulse over the wind step is the one
+                # the branches take over its `every` substeps)
                 two_way = bool(self.config.coupling.two_way)
                 air_force, sampled, weight = self.flip.couple(
                     self._sphere_centres(),
@@ -436,7 +462,7 @@ class Simulation:
                     self.sphere_segment,
                     self.sphere_k,
                     velocity,
-                    h,
+                    h * every,
                     two_way,
                     f.segment_count,
                     AIR_DENSITY,
@@ -447,7 +473,7 @@ class Simulation:
                 mean = sampled
                 clock = self._lap("coupling", clock)
                 # --- 1 and 3. inflow of the event, FLIP step ---
-                self.flip.step(h, t)
+                self.flip.step(h * every, t)
                 clock = self._lap("flip", clock)
                 if not two_way:
                     air_force = None
@@ -544,19 +570,7 @@ class Simulation:
         """The full float64 state after `frame`, for a bit-for-bit resume."""
         state = self.dynamics.state()
         if self.flip is not None:
-            fl = self.flip
-            state.update(
-                flip_position=fl.position,
-                flip_velocity=fl.velocity,
-                flip_affine=fl.affine,
-                flip_u=fl.u,
-                flip_v=fl.v,
-                flip_w=fl.w,
-                flip_pressure=fl.pressure,
-                flip_rng=np.frombuffer(
-                    json.dumps(fl.rng.bit_generator.state).encode(), dtype=np.uint8
-                ),
-            )
+            state.update(self.flip.state())
         cache.write_checkpoint(self.out_dir, frame, state)
 
     def _restore(self) -> int:
@@ -579,12 +593,7 @@ class Simulation:
         frame, state = checkpoint
         self.dynamics.load_state(state)
         if self.flip is not None:
-            fl = self.flip
-            fl.position, fl.velocity = state["flip_position"].copy(), state["flip_velocity"].copy()
-            fl.affine = state["flip_affine"].copy()
-            fl.u[:], fl.v[:], fl.w[:] = state["flip_u"], state["flip_v"], state["flip_w"]
-            fl.pressure[:] = state["flip_pressure"]
-            fl.rng.bit_generator.state = json.loads(bytes(state["flip_rng"]).decode())
+            self.flip.load_state(state)
         return frame
 
 

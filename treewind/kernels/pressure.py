@@ -153,9 +153,41 @@ def mic0_apply(r, precon, out):
                 q[i, j, k] = t * precon[i, j, k]
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def _dot(a, b):
-    return np.sum(a * b)
+    """Sum of a * b over the grid (parallel reduction, no temporary)."""
+    nx = a.shape[0]
+    total = 0.0
+    for i in prange(nx):
+        total += np.sum(a[i] * b[i])
+    return total
+
+
+@njit(cache=True, parallel=True)
+def _step_solution(s, r, d, q, alpha):
+    """s += alpha d, r -= alpha q; returns |r|^2 (one pass)."""
+    nx, ny, nz = s.shape
+    total = 0.0
+    for i in prange(nx):
+        part = 0.0
+        for j in range(ny):
+            for k in range(nz):
+                s[i, j, k] += alpha * d[i, j, k]
+                rr = r[i, j, k] - alpha * q[i, j, k]
+                r[i, j, k] = rr
+                part += rr * rr
+        total += part
+    return total
+
+
+@njit(cache=True, parallel=True)
+def _update_direction(d, z, beta):
+    """d = z + beta d in place."""
+    nx, ny, nz = d.shape
+    for i in prange(nx):
+        for j in range(ny):
+            for k in range(nz):
+                d[i, j, k] = z[i, j, k] + beta * d[i, j, k]
 
 
 @njit(cache=True)
@@ -180,14 +212,12 @@ def pcg_solve(b, s, precon, x_open_high, y_periodic, rtol, max_iterations):
     for it in range(1, max_iterations + 1):
         apply_laplacian(d, x_open_high, y_periodic, q)
         alpha = rz / _dot(d, q)
-        s += alpha * d
-        r -= alpha * q
-        res = np.sqrt(_dot(r, r)) / norm_b
+        res = np.sqrt(_step_solution(s, r, d, q, alpha)) / norm_b
         if res <= rtol:
             return it, res
         mic0_apply(r, precon, z)
         rz_new = _dot(r, z)
-        d = z + (rz_new / rz) * d
+        _update_direction(d, z, rz_new / rz)
         rz = rz_new
     return max_iterations, res
 

@@ -106,6 +106,34 @@ def sample_velocity(u, v, w, position, origin, h, y_periodic, out):
         out[p, 2] = sample_face(w, gx, gy, gz, 0.5, 0.5, 0.0, y_periodic)
 
 
+@njit(cache=True, inline="always")
+def _splat_plain(grid, weight, gx, gy, gz, ox, oy, oz, value, y_periodic):
+    """Add a particle's trilinear share of `value` (and its weights) to the 8 faces
+    around it: plain P2G, the weight products written out."""
+    i, j, j1, k, fx, fy, fz = _stencil(grid.shape, gx, gy, gz, ox, oy, oz, y_periodic)
+    ex = 1.0 - fx
+    w00 = (1.0 - fy) * (1.0 - fz)
+    w10 = fy * (1.0 - fz)
+    w01 = (1.0 - fy) * fz
+    w11 = fy * fz
+    grid[i, j, k] += ex * w00 * value
+    weight[i, j, k] += ex * w00
+    grid[i + 1, j, k] += fx * w00 * value
+    weight[i + 1, j, k] += fx * w00
+    grid[i, j1, k] += ex * w10 * value
+    weight[i, j1, k] += ex * w10
+    grid[i + 1, j1, k] += fx * w10 * value
+    weight[i + 1, j1, k] += fx * w10
+    grid[i, j, k + 1] += ex * w01 * value
+    weight[i, j, k + 1] += ex * w01
+    grid[i + 1, j, k + 1] += fx * w01 * value
+    weight[i + 1, j, k + 1] += fx * w01
+    grid[i, j1, k + 1] += ex * w11 * value
+    weight[i, j1, k + 1] += ex * w11
+    grid[i + 1, j1, k + 1] += fx * w11 * value
+    weight[i + 1, j1, k + 1] += fx * w11
+
+
 @njit(cache=True)
 def _splat(grid, weight, gx, gy, gz, ox, oy, oz, value, y_periodic, cx, cy, cz, h):
     """Add a particle's trilinear share to the 8 faces around it; with APIC the value
@@ -208,15 +236,9 @@ def particles_to_grid(
                     h,
                 )
             else:
-                _splat(
-                    pu, qu, gx, gy, gz, 0.0, 0.5, 0.5, velocity[p, 0], y_periodic, 0.0, 0.0, 0.0, h
-                )
-                _splat(
-                    pv, qv, gx, gy, gz, 0.5, 0.0, 0.5, velocity[p, 1], y_periodic, 0.0, 0.0, 0.0, h
-                )
-                _splat(
-                    pw, qw, gx, gy, gz, 0.5, 0.5, 0.0, velocity[p, 2], y_periodic, 0.0, 0.0, 0.0, h
-                )
+                _splat_plain(pu, qu, gx, gy, gz, 0.0, 0.5, 0.5, velocity[p, 0], y_periodic)
+                _splat_plain(pv, qv, gx, gy, gz, 0.5, 0.0, 0.5, velocity[p, 1], y_periodic)
+                _splat_plain(pw, qw, gx, gy, gz, 0.5, 0.5, 0.0, velocity[p, 2], y_periodic)
     total = 2 * (su + sv + sw)
     flat = np.zeros(total)
     for c in range(chunks):
@@ -235,22 +257,45 @@ def particles_to_grid(
 
 
 @njit(cache=True, parallel=True)
-def grid_to_particles(
-    u_new, v_new, w_new, u_old, v_old, w_old, position, velocity, origin, h, y_periodic, flip_ratio
+def grid_to_particles_and_advect(
+    u_new,
+    v_new,
+    w_new,
+    u_old,
+    v_old,
+    w_old,
+    position,
+    velocity,
+    origin,
+    h,
+    y_periodic,
+    flip_ratio,
+    dt,
 ):
-    """G2P: v_p = r (v_p + u_new(x_p) - u_old(x_p)) + (1 - r) u_new(x_p), the FLIP/PIC
-    blend with ratio r [Zhu & Bridson 2005]."""
+    """G2P then advection, in one pass over the particles.
+
+    G2P: v_p = r (v_p + u_new(x_p) - u_old(x_p)) + (1 - r) u_new(x_p), the FLIP/PIC
+    blend with ratio r [Zhu & Bridson 2005]. Advection: the midpoint rule (RK2) through
+    the new grid velocity, whose first stage u_new(x_p) G2P has just sampled.
+    """
     n = position.shape[0]
     for p in prange(n):
-        gx = (position[p, 0] - origin[0]) / h
-        gy = (position[p, 1] - origin[1]) / h
-        gz = (position[p, 2] - origin[2]) / h
+        x, y, z = position[p, 0], position[p, 1], position[p, 2]
+        gx = (x - origin[0]) / h
+        gy = (y - origin[1]) / h
+        gz = (z - origin[2]) / h
         un, uo = sample_face_pair(u_new, u_old, gx, gy, gz, 0.0, 0.5, 0.5, y_periodic)
         vn, vo = sample_face_pair(v_new, v_old, gx, gy, gz, 0.5, 0.0, 0.5, y_periodic)
         wn, wo = sample_face_pair(w_new, w_old, gx, gy, gz, 0.5, 0.5, 0.0, y_periodic)
         velocity[p, 0] = flip_ratio * (velocity[p, 0] + un - uo) + (1 - flip_ratio) * un
         velocity[p, 1] = flip_ratio * (velocity[p, 1] + vn - vo) + (1 - flip_ratio) * vn
         velocity[p, 2] = flip_ratio * (velocity[p, 2] + wn - wo) + (1 - flip_ratio) * wn
+        gx += 0.5 * dt * un / h
+        gy += 0.5 * dt * vn / h
+        gz += 0.5 * dt * wn / h
+        position[p, 0] = x + dt * sample_face(u_new, gx, gy, gz, 0.0, 0.5, 0.5, y_periodic)
+        position[p, 1] = y + dt * sample_face(v_new, gx, gy, gz, 0.5, 0.0, 0.5, y_periodic)
+        position[p, 2] = z + dt * sample_face(w_new, gx, gy, gz, 0.5, 0.5, 0.0, y_periodic)
 
 
 @njit(cache=True)
@@ -298,45 +343,43 @@ def grid_to_particles_apic(u, v, w, position, velocity, affine, origin, h, y_per
 
 
 @njit(cache=True, parallel=True)
-def advect_rk2(u, v, w, position, origin, h, y_periodic, dt):
-    """Move particles through the grid velocity by the midpoint rule (RK2)."""
+def advect_rk2(u, v, w, position, origin, h, y_periodic, dt, first_stage):
+    """Move particles through the grid velocity by the midpoint rule (RK2).
+
+    first_stage (n, 3) m/s: the grid velocity at each particle when the caller has it
+    already (APIC G2P leaves exactly that in the particle velocity), or (0, 3) to
+    sample it here."""
     n = position.shape[0]
+    known = first_stage.shape[0] == n
     for p in prange(n):
         x, y, z = position[p, 0], position[p, 1], position[p, 2]
         gx, gy, gz = (x - origin[0]) / h, (y - origin[1]) / h, (z - origin[2]) / h
-        a = sample_face(u, gx, gy, gz, 0.0, 0.5, 0.5, y_periodic)
-        b = sample_face(v, gx, gy, gz, 0.5, 0.0, 0.5, y_periodic)
-        c = sample_face(w, gx, gy, gz, 0.5, 0.5, 0.0, y_periodic)
-        xm, ym, zm = x + 0.5 * dt * a, y + 0.5 * dt * b, z + 0.5 * dt * c
-        gx, gy, gz = (xm - origin[0]) / h, (ym - origin[1]) / h, (zm - origin[2]) / h
+        if known:
+            a, b, c = first_stage[p, 0], first_stage[p, 1], first_stage[p, 2]
+        else:
+            a = sample_face(u, gx, gy, gz, 0.0, 0.5, 0.5, y_periodic)
+            b = sample_face(v, gx, gy, gz, 0.5, 0.0, 0.5, y_periodic)
+            c = sample_face(w, gx, gy, gz, 0.5, 0.5, 0.0, y_periodic)
+        gx += 0.5 * dt * a / h
+        gy += 0.5 * dt * b / h
+        gz += 0.5 * dt * c / h
         position[p, 0] = x + dt * sample_face(u, gx, gy, gz, 0.0, 0.5, 0.5, y_periodic)
         position[p, 1] = y + dt * sample_face(v, gx, gy, gz, 0.5, 0.0, 0.5, y_periodic)
         position[p, 2] = z + dt * sample_face(w, gx, gy, gz, 0.5, 0.5, 0.0, y_periodic)
 
 
 @njit(cache=True)
-def count_per_cell(position, origin, h, nx, ny, nz, counts, cell_of):
-    """Particles per cell (nx, ny, nz) int64 and each particle's flat cell index (or -1
-    outside the box)."""
+def sort_into_cells(position, lo, hi, y_periodic, margin, origin, h, source, counts, cell_of):
+    """The particles to keep and their cells, in one pass.
+
+    Particles with lo[0] <= x < hi[0] are kept: their indices, increasing, go to the
+    front of source (n,) int64 and their flat cell indices (i ny + j) nz + k to the
+    front of cell_of (n,) int64; counts (nx, ny, nz) int64 is set to the particles per
+    cell. y is wrapped (periodic) or clamped, z clamped, into [lo + margin, hi - margin]
+    in place. Returns how many are kept.
+    """
+    nx, ny, nz = counts.shape
     counts[:] = 0
-    n = position.shape[0]
-    for p in range(n):
-        i = int(np.floor((position[p, 0] - origin[0]) / h))
-        j = int(np.floor((position[p, 1] - origin[1]) / h))
-        k = int(np.floor((position[p, 2] - origin[2]) / h))
-        if 0 <= i < nx and 0 <= j < ny and 0 <= k < nz:
-            counts[i, j, k] += 1
-            cell_of[p] = (i * ny + j) * nz + k
-        else:
-            cell_of[p] = -1
-
-
-@njit(cache=True)
-def keep_inside(position, velocity, affine, lo, hi, y_periodic, margin):
-    """Compact in place the particles with lo[0] <= x < hi[0] to the front (and their
-    APIC affine matrices, when affine has one per particle); wrap (periodic) or clamp
-    y, clamp z into [lo + margin, hi - margin]. Returns how many are kept (the first)."""
-    apic = affine.shape[0] == position.shape[0]
     n = position.shape[0]
     kept = 0
     width = hi[1] - lo[1]
@@ -346,16 +389,16 @@ def keep_inside(position, velocity, affine, lo, hi, y_periodic, margin):
             continue
         y, z = position[p, 1], position[p, 2]
         if y_periodic:
-            y = lo[1] + (y - lo[1]) - width * np.floor((y - lo[1]) / width)
+            y = y - width * np.floor((y - lo[1]) / width)
         else:
             y = min(max(y, lo[1] + margin), hi[1] - margin)
         z = min(max(z, lo[2] + margin), hi[2] - margin)
-        position[kept, 0], position[kept, 1], position[kept, 2] = x, y, z
-        for c in range(3):
-            velocity[kept, c] = velocity[p, c]
-        if apic:
-            for r in range(3):
-                for c in range(3):
-                    affine[kept, r, c] = affine[p, r, c]
+        position[p, 1], position[p, 2] = y, z
+        i = min(max(int((x - origin[0]) / h), 0), nx - 1)
+        j = min(max(int((y - origin[1]) / h), 0), ny - 1)
+        k = min(max(int((z - origin[2]) / h), 0), nz - 1)
+        counts[i, j, k] += 1
+        source[kept] = p
+        cell_of[kept] = (i * ny + j) * nz + k
         kept += 1
     return kept

@@ -14,11 +14,12 @@ Coupling with the trees (`couple`, stage 2 of DESIGN §1) goes through the proxy
 spheres: see `treewind.kernels.coupling`.
 """
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from treewind.kernels.coupling import assign_particles, bin_spheres, exchange_momentum
+from treewind.kernels.coupling import bin_spheres, exchange_momentum
 from treewind.kernels.pressure import (
     divergence,
     mic0_factor,
@@ -27,14 +28,29 @@ from treewind.kernels.pressure import (
 )
 from treewind.kernels.transfer import (
     advect_rk2,
-    count_per_cell,
-    grid_to_particles,
+    grid_to_particles_and_advect,
     grid_to_particles_apic,
-    keep_inside,
     particles_to_grid,
     sample_velocity,
+    sort_into_cells,
 )
+from treewind.physics.particles import ParticleStore
 from treewind.physics.wind import PrescribedWind
+
+KARMAN = 0.41  #: von Karman constant
+
+
+class _StageClock:
+    """Adds the time since the last lap to a named stage of `totals` (seconds)."""
+
+    def __init__(self, totals: dict):
+        self.totals = totals
+        self.last = time.perf_counter()
+
+    def lap(self, stage: str) -> None:
+        now = time.perf_counter()
+        self.totals[stage] = self.totals.get(stage, 0.0) + now - self.last
+        self.last = now
 
 
 @dataclass(frozen=True)
@@ -49,6 +65,7 @@ class FlipParameters:
     pressure_rtol: float = 1e-5  #: as wind.pressure_tolerance
     pressure_max_iterations: int = 1000
     restoring_time: float = 2.0  #: s [Selino 2011, §3.4]
+    ground_drag: bool = True  #: the rough ground's wall model (log profiles only)
     seed: int = 0
     reseed_below: float = 0.75  #: a cell with fewer than this x target particles is refilled
     thin_above: float = 1.5  #: a cell with more than this x target particles is thinned
@@ -88,19 +105,80 @@ class FlipWind:
         self.rng = np.random.default_rng(params.seed)
         self._cell_z = self.origin[2] + (np.arange(nz) + 0.5) * h
         self.last_iterations = 0
+        #: seconds spent per stage since construction (p2g, forces, projection,
+        #: g2p+advection, reseeding, coupling), for benchmarks
+        self.stage_seconds: dict[str, float] = {}
         self.last_residual = 0.0
         # fill the box: jittered particles with the inflow profile, and the grid from them
-        self.position, self.velocity = self._seed_cells(
-            np.arange(nx * ny * nz), params.particles_per_cell, t
+        fields = {"position": (3,), "velocity": (3,)}
+        if self.apic:
+            fields["affine"] = (3, 3)
+        cells = nx * ny * nz
+        # 10% spare: the count per cell moves within the band without regrowing buffers
+        self.particles = ParticleStore(
+            fields, capacity=int(1.1 * cells * params.particles_per_cell)
         )
-        self.affine = np.zeros((self.particle_count if self.apic else 0, 3, 3))
+        for first in range(0, cells, 1 << 15):  # in chunks: small temporaries
+            chunk = np.arange(first, min(first + (1 << 15), cells))
+            self._append(*self._seed_cells(chunk, params.particles_per_cell, t))
         self._to_grid()
         self._boundaries(t)
 
     # --- helpers --------------------------------------------------------------------
     @property
     def particle_count(self) -> int:
-        return int(self.position.shape[0])
+        return self.particles.count
+
+    @property
+    def position(self) -> np.ndarray:
+        """(n, 3) m, a view of the live particles."""
+        return self.particles["position"]
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """(n, 3) m/s, a view of the live particles."""
+        return self.particles["velocity"]
+
+    @property
+    def affine(self) -> np.ndarray:
+        """(n, 3, 3) 1/s, the APIC velocity gradients, or (0, 3, 3) without APIC."""
+        return self.particles["affine"] if self.apic else np.zeros((0, 3, 3))
+
+    def _append(self, position: np.ndarray, velocity: np.ndarray) -> None:
+        """New particles (APIC ones start without a velocity gradient)."""
+        fields = {"position": position, "velocity": velocity}
+        if self.apic:
+            fields["affine"] = np.zeros((len(position), 3, 3))
+        self.particles.append(**fields)
+
+    def state(self) -> dict:
+        """Everything a checkpoint needs to continue the wind bit for bit."""
+        import json
+
+        return {
+            "flip_position": self.position.copy(),
+            "flip_velocity": self.velocity.copy(),
+            "flip_affine": self.affine.copy(),
+            "flip_u": self.u,
+            "flip_v": self.v,
+            "flip_w": self.w,
+            "flip_pressure": self.pressure,
+            "flip_rng": np.frombuffer(
+                json.dumps(self.rng.bit_generator.state).encode(), dtype=np.uint8
+            ),
+        }
+
+    def load_state(self, state: dict) -> None:
+        """Inverse of `state`."""
+        import json
+
+        fields = {"position": state["flip_position"], "velocity": state["flip_velocity"]}
+        if self.apic:
+            fields["affine"] = state["flip_affine"]
+        self.particles.replace(**fields)
+        self.u[:], self.v[:], self.w[:] = state["flip_u"], state["flip_v"], state["flip_w"]
+        self.pressure[:] = state["flip_pressure"]
+        self.rng.bit_generator.state = json.loads(bytes(state["flip_rng"]).decode())
 
     def inflow(self, z: np.ndarray, t: float) -> np.ndarray:
         """(n, 3) m/s: the event's mean wind at heights z."""
@@ -115,7 +193,14 @@ class FlipWind:
         j, k = np.divmod(rem, nz)
         jitter = self.rng.random((len(cells), 3))
         position = self.origin + (np.column_stack([i, j, k]) + jitter) * self.h
-        velocity = self.inflow(position[:, 2], t)
+        # the inflow profile as the grid holds it: its values at the cell-centre heights,
+        # linear between them and constant below the first and above the last (the
+        # trilinear sampling of the faces). Point values of a log law near z0 would put
+        # particles far slower than the first face into the bottom cells.
+        profile = self.inflow(self._cell_z, t)
+        velocity = np.column_stack(
+            [np.interp(position[:, 2], self._cell_z, profile[:, c]) for c in range(3)]
+        )
         return position, velocity
 
     def cfl_dt(self, cfl: float) -> float:
@@ -173,6 +258,33 @@ class FlipWind:
         rate = min(dt / self.params.restoring_time, 1.0)
         self.u[slow] += (rate * (target - self.u))[slow]
 
+    def _ground_drag(self, dt: float, t: float) -> None:
+        """The rough ground's drag on the first layer of x faces (log profiles only).
+
+        The log law u(z) = (u*/kappa) ln(z/z0) is an equilibrium of the neutral surface
+        layer because turbulence carries the wall stress rho u*^2 up through it. The
+        coarse wind has no eddy viscosity in its momentum equation, only the numerical
+        diffusion of the particle transfers, which with a slip ground flattens the
+        profile and speeds up the first layer. The wall model puts the stress where it
+        acts: first-layer faces faster than the event's log-law value there relax back
+        at the wall's eddy rate u*/(kappa z1) (z1 the first face's height); slower ones
+        are the restorative force's (a tree's wake at the ground is not erased here).
+        """
+        profile = self.mean_wind.profile
+        if not self.params.ground_drag or profile.kind != "log":
+            return
+        z1 = float(self._cell_z[0] - self.origin[2])
+        target = float(self.inflow(self._cell_z[:1], t)[0, 0])
+        if z1 <= profile.roughness_length + profile.displacement_height or target <= 0.0:
+            return
+        ustar = (
+            KARMAN * target / np.log((z1 - profile.displacement_height) / profile.roughness_length)
+        )
+        rate = min(dt * ustar / (KARMAN * z1), 1.0)
+        first = self.u[1:, :, 0]  # the inflow face stays the inflow's
+        fast = first > target
+        first[fast] -= rate * (first[fast] - target)
+
     def _keep_particles(self, t: float) -> None:
         """Delete particles past the outflow; wrap or clamp y; clamp z; keep the count
         per cell in [reseed_below, thin_above] x target."""
@@ -180,30 +292,37 @@ class FlipWind:
         nx, ny, nz = self.shape
         lo = self.origin
         hi = self.origin + np.array(self.shape) * h
-        kept = keep_inside(
-            self.position, self.velocity, self.affine, lo, hi, self.y_periodic, 1e-6 * h
-        )
-        self.position, self.velocity = self.position[:kept], self.velocity[:kept]
-        if self.apic:
-            self.affine = self.affine[:kept]
+        n = self.particle_count
+        source = np.empty(n, dtype=np.int64)
+        cell_of = np.empty(n, dtype=np.int64)
         counts = np.zeros(self.shape, dtype=np.int64)
-        cell_of = np.empty(self.particle_count, dtype=np.int64)
-        count_per_cell(self.position, self.origin, h, nx, ny, nz, counts, cell_of)
+        kept = sort_into_cells(
+            self.position,
+            lo,
+            hi,
+            self.y_periodic,
+            1e-6 * h,
+            self.origin,
+            h,
+            source,
+            counts,
+            cell_of,
+        )
+        source, cell_of = source[:kept], cell_of[:kept]
         target = p.particles_per_cell
         flat = counts.ravel()
         # thin crowded cells: keep `target` of each, chosen at random
         crowded = np.flatnonzero(flat > p.thin_above * target)
         if crowded.size:
-            order = np.lexsort((self.rng.random(len(cell_of)), cell_of))
+            order = np.lexsort((self.rng.random(kept), cell_of))
             sorted_cells = cell_of[order]
             first = np.searchsorted(sorted_cells, sorted_cells, side="left")
-            rank = np.arange(len(order)) - first
+            rank = np.arange(kept) - first
             drop = np.isin(sorted_cells, crowded) & (rank >= target)
-            keep = np.ones(len(cell_of), dtype=bool)
+            keep = np.ones(kept, dtype=bool)
             keep[order[drop]] = False
-            self.position, self.velocity = self.position[keep], self.velocity[keep]
-            if self.apic:
-                self.affine = self.affine[keep]
+            source = source[keep]
+        self.particles.keep(source)
         # refill sparse cells with the grid velocity
         sparse = np.flatnonzero(flat < p.reseed_below * target)
         if sparse.size:
@@ -214,10 +333,7 @@ class FlipWind:
             new = self.origin + (np.column_stack([i, j, k]) + self.rng.random((len(cells), 3))) * h
             vel = np.empty_like(new)
             sample_velocity(self.u, self.v, self.w, new, self.origin, h, self.y_periodic, vel)
-            self.position = np.concatenate([self.position, new])
-            self.velocity = np.concatenate([self.velocity, vel])
-            if self.apic:
-                self.affine = np.concatenate([self.affine, np.zeros((len(new), 3, 3))])
+            self._append(new, vel)
 
     def couple(
         self,
@@ -239,15 +355,18 @@ class FlipWind:
         lost to each segment per second (zero unless two_way), and the distance-weighted
         mean particle velocity in each segment's spheres (NaN where none).
         """
+        clock = _StageClock(self.stage_seconds)
         nx, ny, nz = self.shape
         cell_start, sphere_index = bin_spheres(
             np.ascontiguousarray(centres), radii, self.origin, self.h, nx, ny, nz
         )
-        n = self.particle_count
-        sphere_of = np.empty(n, dtype=np.int64)
-        distance = np.empty(n)
-        assign_particles(
+        force = np.zeros((segment_count, 3))
+        total = np.zeros((segment_count, 3))
+        weight = np.zeros(segment_count)
+        volume = self.h**3 / self.params.particles_per_cell
+        exchange_momentum(
             self.position,
+            self.velocity,
             centres,
             radii,
             cell_start,
@@ -257,19 +376,7 @@ class FlipWind:
             nx,
             ny,
             nz,
-            sphere_of,
-            distance,
-        )
-        force = np.zeros((segment_count, 3))
-        total = np.zeros((segment_count, 3))
-        weight = np.zeros(segment_count)
-        volume = self.h**3 / self.params.particles_per_cell
-        exchange_momentum(
-            self.velocity,
-            sphere_of,
-            distance,
             sphere_segment,
-            radii,
             sphere_k,
             segment_velocity,
             dt,
@@ -282,6 +389,7 @@ class FlipWind:
         )
         with np.errstate(invalid="ignore", divide="ignore"):
             sampled = total / weight[:, None]
+        clock.lap("coupling")
         return force, sampled, weight
 
     def grid_velocity(self, points: np.ndarray) -> np.ndarray:
@@ -326,17 +434,22 @@ class FlipWind:
         """Advance the wind by dt seconds from time t (DESIGN §1 stage 3)."""
         h = self.h
         nx, ny, nz = self.shape
+        clock = _StageClock(self.stage_seconds)
         # --- particles to grid (faces without particles keep the last velocity) ---
         self._to_grid()
         self._boundaries(t)
         # --- save the grid velocity for the FLIP difference ---
         saved = (self.u.copy(), self.v.copy(), self.w.copy())
-        # --- grid forces ---
+        clock.lap("p2g")
+        # --- grid forces: restorative force, the ground's drag ---
         self._restore(dt, t)
+        self._ground_drag(dt, t)
         self._boundaries(t + dt)
+        clock.lap("forces")
         # --- pressure projection ---
         self.project()
-        # --- grid to particles: FLIP/PIC blend ---
+        clock.lap("projection")
+        # --- grid to particles (FLIP/PIC blend or APIC), then advection (RK2) ---
         if self.apic:
             grid_to_particles_apic(
                 self.u,
@@ -349,8 +462,19 @@ class FlipWind:
                 h,
                 self.y_periodic,
             )
+            advect_rk2(
+                self.u,
+                self.v,
+                self.w,
+                self.position,
+                self.origin,
+                h,
+                self.y_periodic,
+                dt,
+                self.velocity,
+            )
         else:
-            grid_to_particles(
+            grid_to_particles_and_advect(
                 self.u,
                 self.v,
                 self.w,
@@ -361,8 +485,9 @@ class FlipWind:
                 h,
                 self.y_periodic,
                 self.params.flip_ratio,
+                dt,
             )
-        # --- advect ---
-        advect_rk2(self.u, self.v, self.w, self.position, self.origin, h, self.y_periodic, dt)
+        clock.lap("g2p+advection")
         # --- particle count per cell ---
         self._keep_particles(t + dt)
+        clock.lap("reseeding")
