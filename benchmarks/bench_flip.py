@@ -21,7 +21,7 @@ SIZES = (((32, 16, 16), 20), ((64, 32, 32), 10), ((128, 64, 64), 5))
 
 STAND = """
 seed: 0
-time: {fps: 24, duration: 2.0, cfl: 1.0, max_substeps: 8}
+time: {fps: 24, duration: 2.0, cfl: 1.0, max_substeps: 16}
 domain: {size: [96.0, 48.0, 32.0], cell: 1.6, particles_per_cell: 8, lateral: periodic}
 wind:
   model: flip

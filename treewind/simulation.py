@@ -471,6 +471,11 @@ class Simulation:
                 if empty.any():
                     sampled[empty] = self.flip.grid_velocity(mid[empty])
                 mean = sampled
+                if two_way:
+                    # the resolved drag at the coupling's branch velocity: what the air
+                    # force stands for in the substeps below
+                    resolved = np.empty((f.segment_count, 3))
+                    self._drag(mean, velocity, resolved)
                 clock = self._lap("coupling", clock)
                 # --- 1 and 3. inflow of the event, FLIP step ---
                 self.flip.step(h * every, t)
@@ -485,10 +490,11 @@ class Simulation:
             # --- 8. drag on the moving segments ---
             self._drag(wind, velocity, force)
             if air_force is not None:
-                # the resolved part came from the air (one exchange); the sub-grid part
-                # is the drag difference on the segment only
-                resolved = np.empty_like(force)
-                self._drag(mean, velocity, resolved)
+                # The resolved part comes from the air (one exchange, equal and
+                # opposite); the rest is the segment's own: the sub-grid part and, over
+                # the substeps that share one wind step, the change of drag with the
+                # branch's motion since the coupling (its aerodynamic damping, which an
+                # air force held for the whole wind step would leave out).
                 force += air_force - resolved
             clock = self._lap("drag", clock)
             # --- 8. branch dynamics ---

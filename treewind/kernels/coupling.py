@@ -4,16 +4,20 @@
 Membership through a cell list: spheres are binned into every grid cell their bounding
 box overlaps; each particle looks only at the spheres of its own cell (never
 all-pairs). A particle inside several overlapping spheres gets one drag (the union of
-the spheres is the semipermeable geometry) from the local frontal area density, the
-sum of the shares of the spheres that contain it: the foliage's momentum sink
-du/dt = -k |u - v| (u - v), k = sum over those spheres of 1/2 C_d a (1 - phi) / phi,
-a the frontal area density of a sphere (its segment's share of drag area / volume,
-1/m), v their k-weighted branch velocity, and phi the permeability (phi = 1/2: the
+the spheres is the semipermeable geometry) from the local frontal area density, the sum
+of the shares of the spheres that contain it: the foliage's momentum sink
+
+    du/dt = -sum_s k_s |u - v_s| (u - v_s),  k_s = 1/2 C_d a_s (1 - phi) / phi,
+
+a_s the frontal area density of sphere s (its segment's share of drag area / sphere
+volume, 1/m), v_s the velocity of its segment, phi the permeability (phi = 1/2: the
 plain physical drag; phi -> 0 stops the air; phi = 1 no drag). Summed over the
-particles, the air's drag is then the branches' physical drag whatever the overlap. It is integrated
-implicitly, u_rel' = u_rel / (1 + dt k |u_rel|), stable at any step. The momentum the
-particle loses, rho V_p (u_rel - u_rel') / dt, is the force on the spheres' segments
-(shared in proportion to k): one exchange, equal and opposite.
+particles, the air's drag is the branches' physical drag whatever the overlap. It is
+integrated implicitly in u with the rates c_s = k_s |u - v_s| lagged,
+u' = (u + dt sum c_s v_s) / (1 + dt sum c_s), stable at any step. Segment s takes
+rho V_p c_s (u' - v_s): these sum to the particle's loss rho V_p (u - u') / dt exactly
+(one exchange, equal and opposite), and each depends on its own segment's velocity, so
+a twig moving against its neighbours is damped by the air as it should be.
 """
 
 import numpy as np
@@ -80,13 +84,10 @@ def exchange_momentum(
 
     position, velocity (n, 3) m, m/s, velocity updated when two_way; centres (s, 3) m,
     radii (s,) m, with their cell list (`bin_spheres`); sphere_k (s,) 1/m, the k of the
-    module docstring; segment_velocity (m, 3) m/s of the branches. A particle inside
-    several spheres takes one drag with the sum of their k (the local frontal area
-    density is the sum of the branches' shares) relative to their k-weighted mean
-    velocity, and the momentum it loses goes to their segments in proportion to k.
-    Written, per segment: segment_force (m, 3) N, the momentum the air lost to it per
-    second; sample_sum (m, 3) and sample_weight (m,), the distance-weighted (1 - d/R)
-    sums of the velocities of the particles in its spheres, before the drag
+    module docstring; segment_velocity (m, 3) m/s of the branches. Written, per
+    segment: segment_force (m, 3) N, the momentum the air lost to it per second;
+    sample_sum (m, 3) and sample_weight (m,), the distance-weighted (1 - d/R) sums of
+    the velocities of the particles in its spheres, before the drag
     [Selino 2011, §3.2].
     """
     segment_force[:] = 0.0
@@ -103,9 +104,10 @@ def exchange_momentum(
         first, last = cell_start[c], cell_start[c + 1]
         if first == last:
             continue
-        # --- sampling, and the local k and branch velocity (before the drag) ---
-        k_sum = 0.0
-        bx = by = bz = 0.0
+        # --- sampling; each sphere's drag rate c_s = k_s |u - v_s| (before the drag) ---
+        c_sum = 0.0
+        cx = cy = cz = 0.0
+        ux, uy, uz = velocity[p, 0], velocity[p, 1], velocity[p, 2]
         for q in range(first, last):
             s = sphere_index[q]
             dx = position[p, 0] - centres[s, 0]
@@ -116,27 +118,27 @@ def exchange_momentum(
                 continue
             seg = sphere_segment[s]
             wgt = 1.0 - d / radii[s]
-            for a in range(3):
-                sample_sum[seg, a] += wgt * velocity[p, a]
+            sample_sum[seg, 0] += wgt * ux
+            sample_sum[seg, 1] += wgt * uy
+            sample_sum[seg, 2] += wgt * uz
             sample_weight[seg] += wgt
-            ks = sphere_k[s]
-            k_sum += ks
-            bx += ks * segment_velocity[seg, 0]
-            by += ks * segment_velocity[seg, 1]
-            bz += ks * segment_velocity[seg, 2]
-        if not two_way or k_sum <= 0.0:
+            if two_way:
+                c = sphere_k[s] * _relative_speed(ux, uy, uz, segment_velocity, seg)
+                c_sum += c
+                cx += c * segment_velocity[seg, 0]
+                cy += c * segment_velocity[seg, 1]
+                cz += c * segment_velocity[seg, 2]
+        if c_sum <= 0.0:
             continue
-        # --- one implicit drag: u_rel' = u_rel / (1 + dt k |u_rel|) ---
-        rx = velocity[p, 0] - bx / k_sum
-        ry = velocity[p, 1] - by / k_sum
-        rz = velocity[p, 2] - bz / k_sum
-        speed = np.sqrt(rx * rx + ry * ry + rz * rz)
-        lost = 1.0 - 1.0 / (1.0 + dt * k_sum * speed)
-        velocity[p, 0] -= lost * rx
-        velocity[p, 1] -= lost * ry
-        velocity[p, 2] -= lost * rz
-        # --- the same momentum to the segments, in proportion to their k ---
-        scale = mass * lost / (dt * k_sum)
+        # --- one drag, implicit in u with the rates lagged:
+        #     u' = u - dt sum_s c_s (u' - v_s)  ->  u' = (u + dt sum c_s v_s) / (1 + dt sum c_s)
+        inv = 1.0 / (1.0 + dt * c_sum)
+        nx_ = (ux + dt * cx) * inv
+        ny_ = (uy + dt * cy) * inv
+        nz_ = (uz + dt * cz) * inv
+        velocity[p, 0], velocity[p, 1], velocity[p, 2] = nx_, ny_, nz_
+        # --- each segment's share, mass c_s (u' - v_s): sums to the particle's loss
+        #     mass (u - u') / dt exactly, and depends on the segment's own velocity ---
         for q in range(first, last):
             s = sphere_index[q]
             dx = position[p, 0] - centres[s, 0]
@@ -145,7 +147,15 @@ def exchange_momentum(
             if dx * dx + dy * dy + dz * dz > radii[s] * radii[s]:
                 continue
             seg = sphere_segment[s]
-            share = scale * sphere_k[s]
-            segment_force[seg, 0] += share * rx
-            segment_force[seg, 1] += share * ry
-            segment_force[seg, 2] += share * rz
+            c = mass * sphere_k[s] * _relative_speed(ux, uy, uz, segment_velocity, seg)
+            segment_force[seg, 0] += c * (nx_ - segment_velocity[seg, 0])
+            segment_force[seg, 1] += c * (ny_ - segment_velocity[seg, 1])
+            segment_force[seg, 2] += c * (nz_ - segment_velocity[seg, 2])
+
+
+@njit(cache=True, inline="always")
+def _relative_speed(ux, uy, uz, segment_velocity, seg):
+    rx = ux - segment_velocity[seg, 0]
+    ry = uy - segment_velocity[seg, 1]
+    rz = uz - segment_velocity[seg, 2]
+    return np.sqrt(rx * rx + ry * ry + rz * rz)
