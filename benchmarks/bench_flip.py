@@ -86,6 +86,42 @@ def _box(shape, steps) -> dict:
     }
 
 
+def _tke_cost() -> list[dict]:
+    """The aeolian tke step (strain + k-epsilon) per particle, both strain methods, on the
+    32 x 16 x 16 box (the particle method is ~250x the grid's)."""
+    from treewind.physics.flip import FlipParameters, FlipWind
+    from treewind.physics.turbulence import TkeParameters, advance_aeolian
+    from treewind.physics.wind import PrescribedWind, Profile
+
+    rows = []
+    for strain, repeats in (("grid", 20), ("particles", 3)):
+        params = TkeParameters(strain=strain)
+        wind = PrescribedWind([0.0], [5.0], Profile(kind="log"))
+        flip = FlipWind(
+            FlipParameters(origin=(0.0, -8.0, 0.0), size=(32, 16, 16), cell=1.0, tke=params),
+            wind,
+        )
+        advance_aeolian(flip, params, 0.1)  # warm-up
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            advance_aeolian(flip, params, 0.1)
+            times.append(time.perf_counter() - t0)
+        median = statistics.median(times)
+        n = flip.particle_count
+        rows.append(
+            {
+                "benchmark": f"aeolian tke step, strain: {strain}, 32x16x16 ({n:,} particles)",
+                "median_s": median,
+                "min_s": min(times),
+                "repeats": repeats,
+                "rate": f"{median / n * 1e9:.0f} ns/particle;"
+                f" {n / median / 1e6:.2f} M particle-steps/s",
+            }
+        )
+    return rows
+
+
 def _stand() -> dict:
     from treewind.config import parse_config
     from treewind.simulation import Simulation
@@ -99,6 +135,7 @@ def _stand() -> dict:
         frames = sim.run()
         elapsed = time.perf_counter() - t0
     per_frame = {k: v / frames for k, v in sim.stage_time.items() if v > 0}
+    wind_stages = {k: v / frames for k, v in sim.flip.stage_seconds.items()}
     return {
         "benchmark": f"coupled 18-tree aspen stand, 1.6 m grid, 12-15 m/s ({frames} frames,"
         f" {sim.substeps} substeps/frame, {sim.forest.segment_count:,} segments,"
@@ -107,8 +144,11 @@ def _stand() -> dict:
         "min_s": elapsed / frames,
         "repeats": frames,
         "rate": f"{elapsed / frames:.2f} s/frame (thesis: 4 s/frame in Houdini); per frame: "
-        + ", ".join(f"{k} {v:.2f} s" for k, v in per_frame.items()),
+        + ", ".join(f"{k} {v:.2f} s" for k, v in per_frame.items())
+        + "; inside the wind: "
+        + ", ".join(f"{k} {v:.3f} s" for k, v in wind_stages.items()),
         "stages_s_per_frame": per_frame,
+        "wind_stages_s_per_frame": wind_stages,
     }
 
 
@@ -129,6 +169,7 @@ def run() -> list[dict]:
     small, large = rows[0], rows[-1]
     growth = (large["median_s"] / small["median_s"]) / (large["particles"] / small["particles"])
     rows[-1]["rate"] += f"; cost/particle vs 32x16x16: {growth:.2f}x"
+    rows += _tke_cost()
     rows.append(_stand())
     return rows
 

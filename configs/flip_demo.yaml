@@ -1,7 +1,9 @@
 # treewind FLIP demo: one quaking aspen in the coarse FLIP wind, two-way coupled through
 # its proxy spheres [Selino 2011, §3, §3.3]: the crown slows the air and the air's lost
-# momentum is the drag on the branches. Sub-grid gusts: U = u + alpha sqrt(k) V with a
-# constant k (the k-epsilon budget is a later stage). About 80 s on 2 cores:
+# momentum is the drag on the branches. Sub-grid gusts: U = u + alpha sqrt(k) V with k
+# from the tke budget [§3.1]: k-epsilon on the wind particles (the approaching wind
+# carries the surface layer's tke; the crown's shear adds more to its wake) and the
+# arboreal tke the segments hold. About 30 s on 2 cores:
 #   treewind simulate configs/flip_demo.yaml -o out/flip_demo
 # `treewind config check configs/flip_demo.yaml` prints every value. SI units.
 
@@ -30,7 +32,12 @@ wind:
   restoring_time: 2.0       # s [Selino 2011, §3.4]
   transfer: flip            # flip (FLIP/PIC blend) | apic (affine: less diffusion)
   flip_ratio: 0.95          # of the FLIP/PIC blend
-  prescribed_tke: 0.3       # m^2/s^2, scales the noise
+
+turbulence:
+  enabled: true             # false: no synthesised turbulence (thesis Fig. 4.3, left)
+  strain: grid              # grid (fast) | particles (the thesis's six-point sampling)
+  inflow: equilibrium       # tke of the approaching wind: equilibrium | floor
+  alpha: 0.8165             # sqrt(2/3): variance 2k/3 per axis
 
 noise:
   size: 256

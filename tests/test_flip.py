@@ -119,7 +119,7 @@ def test_porous_block_exchanges_momentum_equally():
     centres, radii, seg, k = porous_block(flip)
     before = flip.velocity.copy()
     dt = 0.1
-    force, sampled, weight = flip.couple(
+    force, sampled, weight, _ = flip.couple(
         centres, radii, seg, k, np.zeros((1, 3)), dt, True, 1, 1.225
     )
     mass = 1.225 * flip.h**3 / flip.params.particles_per_cell
@@ -142,9 +142,9 @@ def test_overlapping_spheres_add_their_drag_and_share_it():
     ):
         flip = box(seed=3)
         radii = np.full(len(centres), 1.5)
-        force, _, _ = flip.couple(
+        force = flip.couple(
             centres, radii, seg, k, np.zeros((segments, 3)), 0.1, True, segments, 1.225
-        )
+        ).force
         drag.append(force)
     np.testing.assert_allclose(drag[1].sum(axis=0), drag[0][0], rtol=1e-12)
     np.testing.assert_allclose(drag[1][1], 3.0 * drag[1][0], rtol=1e-12)

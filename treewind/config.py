@@ -260,10 +260,17 @@ class TurbulenceConfig(StrictModel):
     k_floor: float = Field(1e-6, gt=0, description="Smallest k in m^2/s^2.")
     eps_floor: float = Field(1e-8, gt=0, description="Smallest epsilon in m^2/s^3.")
     strain: Literal["particles", "grid"] = Field(
-        "particles",
-        description="particles: the thesis's six-point particle sampling; grid: grid gradient.",
+        "grid",
+        description="grid: central differences on the grid, interpolated (fast); particles:"
+        " the thesis's six-point sampling of particle neighbourhoods (exact to the thesis,"
+        " 60-250x the cost of grid).",
     )
     strain_radius: float = Field(1.0, gt=0, le=4, description="Sampling distance r in cells.")
+    inflow: Literal["equilibrium", "floor"] = Field(
+        "equilibrium",
+        description="tke of the approaching wind: equilibrium (a log profile's surface"
+        " layer, k = u*^2/sqrt(C_mu)) or floor (the thesis: none until the trees make it).",
+    )
     arboreal_decay_exponent: float | None = Field(
         None, gt=0, description="n_arb of the arboreal tke decay; default n = 1/(C_eps2 - 1)."
     )

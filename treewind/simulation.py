@@ -37,6 +37,7 @@ from treewind.kernels.drag import segment_drag
 from treewind.physics.branches import BranchDynamics, BranchParameters, build_forest
 from treewind.physics.flip import FlipParameters, FlipWind
 from treewind.physics.noise import NoiseParameters, NoiseSampler, build_noise_texture
+from treewind.physics.turbulence import ArborealTke, TkeParameters
 from treewind.physics.wind import Gusts, PrescribedWind, Profile
 from treewind.scene import build_stand
 from treewind.trees.proxy import build_proxies
@@ -143,9 +144,29 @@ class Simulation:
         self.sampler = NoiseSampler(
             self.noise, self.forest.segment_count, seeds[2], texels_per_frame=n.texels_per_frame
         )
-        tke = config.wind.prescribed_tke if config.turbulence.enabled else 0.0
-        self.segment_tke = np.full(self.forest.segment_count, tke)
-        self.noise_gain = config.turbulence.alpha * np.sqrt(tke)
+        # --- the tke that scales the noise: constant (prescribed wind) or the budget ---
+        tc = config.turbulence
+        self.noise_alpha = tc.alpha if tc.enabled else 0.0
+        self.tke_params = None
+        self.arboreal = None
+        if config.wind.model == "flip" and tc.enabled:
+            self.tke_params = TkeParameters(
+                c_mu=tc.c_mu,
+                c_eps1=tc.c_eps1,
+                c_eps2=tc.c_eps2,
+                k_floor=tc.k_floor,
+                eps_floor=tc.eps_floor,
+                strain=tc.strain,
+                strain_radius=tc.strain_radius,
+                inflow=tc.inflow,
+            )
+            self.arboreal = ArborealTke(
+                self.forest.segment_count, self.tke_params, tc.arboreal_decay_exponent
+            )
+            self.segment_tke = self.arboreal.k.copy()
+        else:
+            tke = config.wind.prescribed_tke if tc.enabled else 0.0
+            self.segment_tke = np.full(self.forest.segment_count, tke)
         self.substeps = self._substeps()
         self.dt = 1.0 / (self.fps * self.substeps)
         self.tips = self._tip_segments()
@@ -205,6 +226,7 @@ class Simulation:
             pressure_rtol=w.pressure_tolerance,
             restoring_time=w.restoring_time,
             ground_drag=w.ground_drag,
+            tke=self.tke_params,
             seed=seed,
         )
         self.flip = FlipWind(params, self.wind)
@@ -239,9 +261,14 @@ class Simulation:
         """Substeps per frame: explicit drag needs rate * dt < DRAG_STEP_LIMIT, with the
         rate rho (C_w A_w + C_l A_l) U / m of the fastest-relaxing segment at peak wind."""
         f, b = self.forest, self.config.branches
-        speed = self.wind.peak_speed() + 3.0 * self.config.turbulence.alpha * np.sqrt(
-            max(self.config.wind.prescribed_tke, 0.0)
-        )
+        peak = self.wind.peak_speed()
+        if self.tke_params is not None:
+            # the budget's k is not known ahead: plan for a turbulence intensity of 20%
+            # (the top of the range in and behind crowns), k = 3/2 (0.2 U)^2
+            tke = 1.5 * (0.2 * peak) ** 2
+        else:
+            tke = self.config.wind.prescribed_tke
+        speed = peak + 3.0 * self.config.turbulence.alpha * np.sqrt(max(tke, 0.0))
         r = 0.5 * (f.radius_base + f.radius_tip)
         area = (
             b.drag_coefficient * 2 * r * f.length
@@ -456,7 +483,7 @@ class Simulation:
                 # (once per wind step; the air's impulse over the wind step is the one
                 # the branches take over its `every` substeps)
                 two_way = bool(self.config.coupling.two_way)
-                air_force, sampled, weight = self.flip.couple(
+                air_force, sampled, weight, sampled_tke = self.flip.couple(
                     self._sphere_centres(),
                     self.sphere_radius,
                     self.sphere_segment,
@@ -471,6 +498,11 @@ class Simulation:
                 if empty.any():
                     sampled[empty] = self.flip.grid_velocity(mid[empty])
                 mean = sampled
+                if self.arboreal is not None:
+                    # --- 6. arboreal tke: the driving tke max(k_aeolian, k_arb) ---
+                    self.segment_tke = self.arboreal.update(
+                        sampled_tke[:, 0], sampled_tke[:, 1], h * every
+                    )
                 if two_way:
                     # the resolved drag at the coupling's branch velocity: what the air
                     # force stands for in the substeps below
@@ -484,8 +516,9 @@ class Simulation:
                     air_force = None
             # --- 5-7. synthesised wind U = u + alpha sqrt(k) V [Selino 2011, §3.2] ---
             wind = mean.copy()
-            if self.noise_gain > 0.0:
-                wind += self.noise_gain * self.sampler.sample(t * self.fps)
+            if self.noise_alpha > 0.0:
+                gain = self.noise_alpha * np.sqrt(self.segment_tke)
+                wind += gain[:, None] * self.sampler.sample(t * self.fps)
             clock = self._lap("noise", clock)
             # --- 8. drag on the moving segments ---
             self._drag(wind, velocity, force)
@@ -577,6 +610,9 @@ class Simulation:
         state = self.dynamics.state()
         if self.flip is not None:
             state.update(self.flip.state())
+        if self.arboreal is not None:
+            state.update(arboreal_k=self.arboreal.k, arboreal_eps=self.arboreal.eps)
+        state["segment_tke"] = self.segment_tke
         cache.write_checkpoint(self.out_dir, frame, state)
 
     def _restore(self) -> int:
@@ -600,6 +636,10 @@ class Simulation:
         self.dynamics.load_state(state)
         if self.flip is not None:
             self.flip.load_state(state)
+        if self.arboreal is not None:
+            self.arboreal.k[:] = state["arboreal_k"]
+            self.arboreal.eps[:] = state["arboreal_eps"]
+        self.segment_tke = np.array(state["segment_tke"], dtype=np.float64)
         return frame
 
 

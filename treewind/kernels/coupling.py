@@ -76,9 +76,11 @@ def exchange_momentum(
     air_density,
     particle_volume,
     two_way,
+    scalars,
     segment_force,
     sample_sum,
     sample_weight,
+    scalar_sum,
 ):
     """Sample the wind of each segment and apply the proxy drag to the particles.
 
@@ -88,11 +90,14 @@ def exchange_momentum(
     segment: segment_force (m, 3) N, the momentum the air lost to it per second;
     sample_sum (m, 3) and sample_weight (m,), the distance-weighted (1 - d/R) sums of
     the velocities of the particles in its spheres, before the drag
-    [Selino 2011, §3.2].
+    [Selino 2011, §3.2]; scalar_sum (m, q), the same sums of per-particle scalars
+    (n, q) such as k and epsilon (not sampled when scalars has no row per particle).
     """
     segment_force[:] = 0.0
     sample_sum[:] = 0.0
     sample_weight[:] = 0.0
+    scalar_sum[:] = 0.0
+    with_scalars = scalars.shape[0] == position.shape[0]
     mass = air_density * particle_volume
     for p in range(position.shape[0]):
         i = int(np.floor((position[p, 0] - origin[0]) / h))
@@ -122,6 +127,9 @@ def exchange_momentum(
             sample_sum[seg, 1] += wgt * uy
             sample_sum[seg, 2] += wgt * uz
             sample_weight[seg] += wgt
+            if with_scalars:
+                for a in range(scalars.shape[1]):
+                    scalar_sum[seg, a] += wgt * scalars[p, a]
             if two_way:
                 c = sphere_k[s] * _relative_speed(ux, uy, uz, segment_velocity, seg)
                 c_sum += c

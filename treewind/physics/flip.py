@@ -16,6 +16,7 @@ spheres: see `treewind.kernels.coupling`.
 
 import time
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -35,9 +36,19 @@ from treewind.kernels.transfer import (
     sort_into_cells,
 )
 from treewind.physics.particles import ParticleStore
+from treewind.physics.turbulence import TkeParameters, advance_aeolian, inflow_tke
 from treewind.physics.wind import PrescribedWind
 
 KARMAN = 0.41  #: von Karman constant
+
+
+class CouplingResult(NamedTuple):
+    """What `FlipWind.couple` returns, per segment."""
+
+    force: np.ndarray  #: (m, 3) N: momentum the air lost to the segment per second
+    velocity: np.ndarray  #: (m, 3) m/s: sampled mean wind (NaN: no particle)
+    weight: np.ndarray  #: (m,): total sampling weight (0: no particle)
+    tke: np.ndarray  #: (m, 2): sampled k m^2/s^2, epsilon m^2/s^3 (NaN: none, or no tke)
 
 
 class _StageClock:
@@ -66,6 +77,7 @@ class FlipParameters:
     pressure_max_iterations: int = 1000
     restoring_time: float = 2.0  #: s [Selino 2011, §3.4]
     ground_drag: bool = True  #: the rough ground's wall model (log profiles only)
+    tke: TkeParameters | None = None  #: aeolian k-epsilon on the particles, or none
     seed: int = 0
     reseed_below: float = 0.75  #: a cell with fewer than this x target particles is refilled
     thin_above: float = 1.5  #: a cell with more than this x target particles is thinned
@@ -113,6 +125,8 @@ class FlipWind:
         fields = {"position": (3,), "velocity": (3,)}
         if self.apic:
             fields["affine"] = (3, 3)
+        if params.tke is not None:
+            fields["tke"] = (2,)
         cells = nx * ny * nz
         # 10% spare: the count per cell moves within the band without regrowing buffers
         self.particles = ParticleStore(
@@ -120,7 +134,8 @@ class FlipWind:
         )
         for first in range(0, cells, 1 << 15):  # in chunks: small temporaries
             chunk = np.arange(first, min(first + (1 << 15), cells))
-            self._append(*self._seed_cells(chunk, params.particles_per_cell, t))
+            position, velocity = self._seed_cells(chunk, params.particles_per_cell, t)
+            self._append(position, velocity, self._inflow_tke(position[:, 2], t))
         self._to_grid()
         self._boundaries(t)
 
@@ -144,12 +159,82 @@ class FlipWind:
         """(n, 3, 3) 1/s, the APIC velocity gradients, or (0, 3, 3) without APIC."""
         return self.particles["affine"] if self.apic else np.zeros((0, 3, 3))
 
-    def _append(self, position: np.ndarray, velocity: np.ndarray) -> None:
-        """New particles (APIC ones start without a velocity gradient)."""
+    @property
+    def tke(self) -> np.ndarray:
+        """(n, 2): each particle's k (m^2/s^2) and epsilon (m^2/s^3), or (0, 2) without
+        the k-epsilon budget."""
+        return self.particles["tke"] if self.params.tke is not None else np.zeros((0, 2))
+
+    def _inflow_tke(self, z: np.ndarray, t: float):
+        """(n, 2) k and eps of the approaching wind at heights z, or None without tke."""
+        if self.params.tke is None:
+            return None
+        return inflow_tke(
+            z - self.origin[2], self.mean_wind.profile, self.mean_wind.speed(t), self.params.tke
+        )
+
+    def _append(self, position: np.ndarray, velocity: np.ndarray, tke=None) -> None:
+        """New particles (APIC ones start without a velocity gradient; tke (m, 2), or
+        the floors when not given)."""
         fields = {"position": position, "velocity": velocity}
         if self.apic:
             fields["affine"] = np.zeros((len(position), 3, 3))
+        if self.params.tke is not None:
+            if tke is None:
+                floor = (self.params.tke.k_floor, self.params.tke.eps_floor)
+                tke = np.tile(np.array(floor), (len(position), 1))
+            fields["tke"] = tke
         self.particles.append(**fields)
+
+    def cell_means(self, values: np.ndarray, cell_of: np.ndarray | None = None) -> tuple:
+        """Per-cell sums and counts of per-particle values (n, q): ((nx, ny, nz, q),
+        (nx, ny, nz)). cell_of (n,) the particles' flat cells, computed when not given."""
+        nx, ny, nz = self.shape
+        ncell = nx * ny * nz
+        if cell_of is None:
+            ijk = np.floor((self.position - self.origin) / self.h).astype(np.int64)
+            ijk = np.clip(ijk, 0, np.array(self.shape) - 1)
+            cell_of = (ijk[:, 0] * ny + ijk[:, 1]) * nz + ijk[:, 2]
+        counts = np.bincount(cell_of, minlength=ncell).astype(np.float64)
+        sums = np.stack(
+            [
+                np.bincount(cell_of, weights=values[:, c], minlength=ncell)
+                for c in range(values.shape[1])
+            ],
+            axis=-1,
+        )
+        return sums.reshape(nx, ny, nz, -1), counts.reshape(nx, ny, nz)
+
+    def cell_tke(self) -> np.ndarray:
+        """(nx, ny, nz, 2): mean k and epsilon of the particles in each cell (the
+        floors in an empty cell), for slices and diagnostics."""
+        p = self.params.tke
+        if p is None:
+            raise ValueError("this wind carries no tke (turbulence off)")
+        sums, counts = self.cell_means(self.tke)
+        floor = np.array([p.k_floor, p.eps_floor])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = sums / counts[..., None]
+        return np.where(counts[..., None] > 0, mean, floor)
+
+    def _neighbour_tke(self, cells: np.ndarray, cell_of: np.ndarray) -> np.ndarray:
+        """(len(cells), 2): k and eps for particles reseeded in `cells` (flat indices):
+        the mean over the particles in the 3 x 3 x 3 cells around each (the floors
+        where there are none)."""
+        from scipy.ndimage import uniform_filter
+
+        p = self.params.tke
+        sums, counts = self.cell_means(self.tke, cell_of)
+        mode = ("nearest", "wrap" if self.y_periodic else "nearest", "nearest")
+        near_counts = uniform_filter(counts, 3, mode=mode)
+        out = np.empty((len(cells), 2))
+        for c in range(2):
+            near = uniform_filter(sums[..., c], 3, mode=mode)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                mean = (near / near_counts).ravel()[cells]
+            floor = p.k_floor if c == 0 else p.eps_floor
+            out[:, c] = np.where(near_counts.ravel()[cells] > 0, mean, floor)
+        return out
 
     def state(self) -> dict:
         """Everything a checkpoint needs to continue the wind bit for bit."""
@@ -159,6 +244,7 @@ class FlipWind:
             "flip_position": self.position.copy(),
             "flip_velocity": self.velocity.copy(),
             "flip_affine": self.affine.copy(),
+            "flip_tke": self.tke.copy(),
             "flip_u": self.u,
             "flip_v": self.v,
             "flip_w": self.w,
@@ -175,6 +261,8 @@ class FlipWind:
         fields = {"position": state["flip_position"], "velocity": state["flip_velocity"]}
         if self.apic:
             fields["affine"] = state["flip_affine"]
+        if self.params.tke is not None:
+            fields["tke"] = state["flip_tke"]
         self.particles.replace(**fields)
         self.u[:], self.v[:], self.w[:] = state["flip_u"], state["flip_v"], state["flip_w"]
         self.pressure[:] = state["flip_pressure"]
@@ -321,7 +409,7 @@ class FlipWind:
             drop = np.isin(sorted_cells, crowded) & (rank >= target)
             keep = np.ones(kept, dtype=bool)
             keep[order[drop]] = False
-            source = source[keep]
+            source, cell_of = source[keep], cell_of[keep]
         self.particles.keep(source)
         # refill sparse cells with the grid velocity
         sparse = np.flatnonzero(flat < p.reseed_below * target)
@@ -333,7 +421,13 @@ class FlipWind:
             new = self.origin + (np.column_stack([i, j, k]) + self.rng.random((len(cells), 3))) * h
             vel = np.empty_like(new)
             sample_velocity(self.u, self.v, self.w, new, self.origin, h, self.y_periodic, vel)
-            self._append(new, vel)
+            tke = None
+            if p.tke is not None:
+                # from the neighbours; in the inflow column, the approaching wind's
+                tke = self._neighbour_tke(cells, cell_of)
+                entering = i == 0
+                tke[entering] = self._inflow_tke(new[entering, 2], t)
+            self._append(new, vel, tke)
 
     def couple(
         self,
@@ -346,14 +440,14 @@ class FlipWind:
         two_way,
         segment_count,
         air_density,
-    ):
+    ) -> "CouplingResult":
         """Stage 2 (and the branch sampler of stage 5): the proxy drag on the particles.
 
         centres (s, 3) m, radii (s,) m, sphere_segment (s,) int64, sphere_k (s,) 1/m (see
-        `treewind.kernels.coupling`); segment_velocity (m, 3) m/s. Returns
-        (segment_force (m, 3) N, sampled (m, 3) m/s, weight (m,)): the momentum the air
-        lost to each segment per second (zero unless two_way), and the distance-weighted
-        mean particle velocity in each segment's spheres (NaN where none).
+        `treewind.kernels.coupling`); segment_velocity (m, 3) m/s. Returns the momentum
+        the air lost to each segment per second (zero unless two_way), and the
+        distance-weighted means of the particles' velocity and tke in each segment's
+        spheres, sampled before the drag (NaN where a segment has none).
         """
         clock = _StageClock(self.stage_seconds)
         nx, ny, nz = self.shape
@@ -363,6 +457,7 @@ class FlipWind:
         force = np.zeros((segment_count, 3))
         total = np.zeros((segment_count, 3))
         weight = np.zeros(segment_count)
+        tke_total = np.zeros((segment_count, 2))
         volume = self.h**3 / self.params.particles_per_cell
         exchange_momentum(
             self.position,
@@ -383,14 +478,19 @@ class FlipWind:
             air_density,
             volume,
             two_way,
+            self.tke,
             force,
             total,
             weight,
+            tke_total,
         )
         with np.errstate(invalid="ignore", divide="ignore"):
             sampled = total / weight[:, None]
+            tke = tke_total / weight[:, None]
+        if self.params.tke is None:
+            tke[:] = np.nan
         clock.lap("coupling")
-        return force, sampled, weight
+        return CouplingResult(force, sampled, weight, tke)
 
     def grid_velocity(self, points: np.ndarray) -> np.ndarray:
         """(n, 3) m/s: the grid velocity at points (n, 3) m."""
@@ -491,3 +591,7 @@ class FlipWind:
         # --- particle count per cell ---
         self._keep_particles(t + dt)
         clock.lap("reseeding")
+        # --- aeolian tke (DESIGN §1 stage 4) ---
+        if self.params.tke is not None:
+            advance_aeolian(self, self.params.tke, dt)
+            clock.lap("tke")

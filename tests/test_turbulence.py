@@ -1,0 +1,283 @@
+"""The tke budget [Selino 2011, §3.1; issue 6]: the k-epsilon step against the closed-form
+decay [3.6-3.8] and against a fine ODE integration of [3.1-3.3]; both strain methods on
+a linear shear against the closed-form production; tke carried by the particles;
+reseeded particles taking their neighbours' tke; the arboreal sequence of Fig. 3.4;
+and tke appearing in the wake of a porous crown and not upstream (Fig. 4.5)."""
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from treewind.kernels.turbulence import advance_k_eps, k_eps_step
+from treewind.physics.flip import FlipParameters, FlipWind
+from treewind.physics.turbulence import ArborealTke, TkeParameters, particle_strain
+from treewind.physics.wind import PrescribedWind, Profile
+
+C_MU, C1, C2 = 0.09, 1.44, 1.92
+N = 1.0 / (C2 - 1.0)  # 1.0870
+
+
+def step_many(k, eps, q, dt, steps, floors=(1e-300, 1e-300)):
+    tke = np.array([[k, eps]])
+    out = [tke[0].copy()]
+    for _ in range(steps):
+        advance_k_eps(tke, np.array([q]), dt, C_MU, C1, C2, floors[0], floors[1], 1e-6)
+        out.append(tke[0].copy())
+    return np.array(out)
+
+
+def test_decay_without_production_follows_the_power_law():
+    """P = 0: k = k0 (1 + t/t0)^(-n), eps = eps0 (1 + t/t0)^(-(n+1)), t0 = n k0/eps0
+    [Selino 2011, eqs. 3.6-3.8] to 1%, and the exponent fitted over 10-100 t0 is
+    n = 1/(C_eps2 - 1) = 1.087 +- 0.01 (issue 6). (Measured grid turbulence decays
+    with n of about 1.2-1.3; the model is not tuned to it.) Floors far below."""
+    k0, eps0 = 0.5, 0.05
+    t0 = N * k0 / eps0
+    dt = 0.05 * t0
+    path = step_many(k0, eps0, 0.0, dt, 2000)
+    t = dt * np.arange(len(path))
+    np.testing.assert_allclose(path[:, 0], k0 * (1 + t / t0) ** -N, rtol=0.01)
+    np.testing.assert_allclose(path[:, 1], eps0 * (1 + t / t0) ** -(N + 1), rtol=0.01)
+    window = (t >= 10 * t0) & (t <= 100 * t0)
+    slope = np.polyfit(np.log1p(t[window] / t0), np.log(path[window, 0]), 1)[0]
+    assert -slope == pytest.approx(1.087, abs=0.01)
+
+
+@pytest.mark.parametrize("dt", [0.05, 0.5, 5.0])
+def test_homogeneous_shear_matches_the_ode(dt):
+    """Constant strain Q: (k, eps) after 20 s match [3.1-3.3] integrated finely
+    (solve_ivp, rtol 1e-10), at small and large steps: the step is the closed-form
+    solution for constant Q, so only round-off separates them (1e-6 allows for the
+    ODE solver's own error over the growth)."""
+    q = 0.5  # 1/s^2: a shear du/dz = 1 1/s gives Q = 2 (1/2)^2 = 0.5
+    k0, eps0 = 0.01, 0.002
+
+    def rhs(_, y):
+        k, eps = y
+        production = C_MU * k**2 / eps * 2 * q
+        return [production - eps, C1 * production * eps / k - C2 * eps**2 / k]
+
+    steps = int(round(20.0 / dt))
+    ref = solve_ivp(rhs, (0.0, steps * dt), [k0, eps0], rtol=1e-10, atol=1e-14).y[:, -1]
+    ours = step_many(k0, eps0, q, dt, steps)[-1]
+    np.testing.assert_allclose(ours, ref, rtol=1e-6)
+
+
+def test_the_step_is_stable_where_eps_over_k_is_large():
+    """The stiff corner: eps/k = 1e3 1/s with a 1 s step stays finite and positive and
+    equals the closed-form decay."""
+    k, eps = k_eps_step(1e-3, 1.0, 0.0, 1.0, C_MU, C1, C2, 1e-6)
+    t0 = N * 1e-3 / 1.0
+    assert k == pytest.approx(1e-3 * (1 + 1.0 / t0) ** -N, rel=1e-12)
+    assert np.isfinite(eps) and eps > 0
+
+
+def box(tke=None, size=(16.0, 8.0, 8.0), speed=5.0, seed=0):
+    wind = PrescribedWind([0.0], [speed], Profile(kind="uniform"))
+    params = FlipParameters(
+        origin=(0.0, -size[1] / 2, 0.0), size=size, cell=1.0, seed=seed,
+        tke=tke or TkeParameters(),
+    )  # fmt: skip
+    return FlipWind(params, wind)
+
+
+def test_both_strain_methods_give_the_closed_form_production_on_a_linear_shear():
+    """u = gamma z: S_xz = gamma/2, so Q = 2 S_xz^2 = gamma^2/2 and P = 2 nu_t Q =
+    nu_t gamma^2 [Selino 2011, eqs. 3.3-3.5]. Both methods give it (mean over the
+    particles away from the walls) within 3% (the particle method's six neighbourhood
+    means scatter by ~8% per particle; the mean over ~10^4 particles is much tighter),
+    and agree with each other within 10% (issue 6)."""
+    gamma = 0.5
+    means = {}
+    for strain in ("grid", "particles"):
+        params = TkeParameters(strain=strain)
+        flip = box(params)
+        flip.velocity[:] = 0.0
+        flip.velocity[:, 0] = gamma * flip.position[:, 2]
+        flip._to_grid()
+        q = particle_strain(flip, params)
+        z, x = flip.position[:, 2], flip.position[:, 0]
+        inner = (z > 2) & (z < 6) & (x > 2) & (x < 14)
+        means[strain] = q[inner].mean()
+        assert means[strain] == pytest.approx(gamma**2 / 2, rel=0.03)
+    assert means["particles"] == pytest.approx(means["grid"], rel=0.10)
+
+
+def test_tke_is_carried_by_the_particles():
+    """A blob of high-k particles in uniform wind (no strain: pure decay) arrives where
+    the flow takes it: its k-weighted centre moves by U t (to a quarter cell)."""
+    flip = box(size=(32.0, 8.0, 8.0))
+    start = np.array([6.0, 0.0, 4.0])
+    blob = np.linalg.norm(flip.position - start, axis=1) < 1.5
+    flip.tke[blob] = [1.0, 0.1]
+    t = 0.0
+    while t < 2.0 - 1e-9:
+        dt = min(flip.cfl_dt(0.5), 2.0 - t)
+        flip.step(dt, t)
+        t += dt
+    k = flip.tke[:, 0]
+    hot = k > 0.01
+    centre = (flip.position[hot] * k[hot, None]).sum(axis=0) / k[hot].sum()
+    np.testing.assert_allclose(centre, start + [5.0 * 2.0, 0.0, 0.0], atol=0.25)
+
+
+def test_reseeded_particles_take_their_neighbours_tke():
+    flip = box()
+    flip.tke[:] = [0.3, 0.02]
+    cells = np.array([(5 * flip.shape[1] + 4) * flip.shape[2] + 4])
+    ijk = np.floor((flip.position - flip.origin) / flip.h).astype(np.int64)
+    cell_of = (ijk[:, 0] * flip.shape[1] + ijk[:, 1]) * flip.shape[2] + ijk[:, 2]
+    np.testing.assert_allclose(flip._neighbour_tke(cells, cell_of), [[0.3, 0.02]])
+
+
+def test_arboreal_tke_replays_fig_3_4():
+    """Selino 2011, Fig. 3.4: a gust enters a segment's proxy (aeolian k drives and the
+    arboreal k takes it), leaves (the arboreal k drives, decaying), a weaker gust
+    enters (the arboreal k still drives while larger), and once it has decayed below
+    the weaker gust, the aeolian k drives again."""
+    params = TkeParameters()
+    arb = ArborealTke(1, params)
+    dt = 4.0  # s per frame of the replay (t0 of the gust: 10.9 s)
+    gust, weak = (1.0, 0.1), (0.4, 0.04)
+    frames = [gust, (0.0, 0.0), (0.0, 0.0), weak, weak, weak, weak, weak, weak]
+    drive = []
+    for k, eps in frames:
+        drive.append(arb.update(np.array([k]), np.array([eps]), dt)[0])
+    drive = np.array(drive)
+    assert drive[0] == 1.0  # the gust drives and is held
+    t0 = params.decay_exponent * 1.0 / 0.1
+    assert drive[1] == pytest.approx((1 + dt / t0) ** -params.decay_exponent)  # [3.6]
+    assert drive[2] == pytest.approx((1 + 2 * dt / t0) ** -params.decay_exponent)
+    held = drive[3:] > 0.4
+    assert held[0] and not held[-1]  # the held gust drives at first, then the weak one
+    switch = int(np.argmin(held))
+    np.testing.assert_array_less(0.4, drive[3 : 3 + switch])
+    np.testing.assert_allclose(drive[3 + switch :], 0.4)
+    assert np.all(np.diff(drive[1 : 3 + switch]) < 0)  # decaying while held
+
+
+def test_tke_appears_in_the_wake_of_a_porous_crown_not_upstream():
+    """Selino 2011, Fig. 4.5 (and Fig. 3.5): in constant 10 m/s wind past a porous
+    crown (a ball of proxy spheres), the shear at its edges produces tke that the
+    particles carry downstream; upstream the particles stay at the floor. The mean k
+    in the wake exceeds the upstream mean by orders of magnitude (the issue asks for
+    the ratio; it is printed)."""
+    flip = box(size=(40.0, 16.0, 16.0), speed=10.0)
+    centre = np.array([10.0, 0.0, 8.0])
+    axis = np.arange(-2.5, 2.51, 0.5)
+    lattice = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3)
+    lattice = lattice[np.linalg.norm(lattice, axis=1) <= 2.5]
+    centres = np.ascontiguousarray(lattice + centre)
+    s = len(centres)
+    radii, seg, k = np.full(s, 0.6), np.zeros(s, dtype=np.int64), np.full(s, 0.3)
+    t = 0.0
+    while t < 3.0:
+        dt = flip.cfl_dt(1.0)
+        flip.couple(centres, radii, seg, k, np.zeros((1, 3)), dt, True, 1, 1.225)
+        flip.step(dt, t)
+        t += dt
+    x = flip.position[:, 0]
+    lateral = np.linalg.norm(flip.position[:, 1:] - centre[1:], axis=1) < 3.5
+    kp = flip.tke[:, 0]
+    wake = kp[lateral & (x > 13.0) & (x < 25.0)].mean()
+    upstream = kp[lateral & (x > 1.0) & (x < 7.0)].mean()
+    print(f"wake/upstream mean k: {wake / upstream:.3g} ({wake:.3g} / {upstream:.3g} m2/s2)")
+    assert upstream < 10 * TkeParameters().k_floor
+    assert wake > 100 * upstream
+
+
+def test_log_layer_inflow_tke_stays_in_equilibrium():
+    """With a log-law inflow the approaching wind carries the neutral surface layer's
+    tke, k = u*^2/sqrt(C_mu), eps = u*^3/(kappa z) (Pope 2000, §7.1), for which the
+    production P = nu_t (dU/dz)^2 equals eps: carried 30 m across the box (6 s), k and
+    eps stay within 10% of it from 6 cells up. (Nearer the ground the grid's central
+    differences overestimate the log law's shear, dU/dz ~ 1/z, and k grows there: the
+    crowns sit higher than a few cells.)"""
+    from treewind.physics.turbulence import inflow_tke
+
+    profile = Profile(kind="log", roughness_length=0.05, reference_height=10.0)
+    params = TkeParameters(inflow="equilibrium")
+    wind = PrescribedWind([0.0], [5.0], profile)
+    flip = FlipWind(
+        FlipParameters(origin=(0.0, -4.0, 0.0), size=(48.0, 8.0, 16.0), cell=1.0, tke=params),
+        wind,
+    )
+    t = 0.0
+    for _ in range(200):
+        dt = flip.cfl_dt(1.0)
+        flip.step(dt, t)
+        t += dt
+    z, x = flip.position[:, 2], flip.position[:, 0]
+    expected = inflow_tke(z, profile, 5.0, params)
+    for level in range(6, 16):
+        sel = (z >= level) & (z < level + 1) & (x > 30.0)
+        ratio = (flip.tke[sel] / expected[sel]).mean(axis=0)
+        np.testing.assert_allclose(ratio, 1.0, atol=0.10, err_msg=f"z = {level} m")
+
+
+# --- in the coupled simulation -----------------------------------------------------------
+
+
+def _run(tmp_path, name, frames, **changes):
+    """The two-tree FLIP config of test_simulate with changes: (run directory, run)."""
+    from test_simulate import FLIP
+
+    from treewind.config import parse_config
+    from treewind.io.cache import open_run
+    from treewind.simulation import Simulation
+
+    text = FLIP
+    for old, new in changes.items():
+        text = text.replace(old, new)
+    out = tmp_path / name
+    Simulation(
+        parse_config(text.format(frames=frames, out=out, two_way="true", tke=0.0)), out
+    ).run()
+    return open_run(out)
+
+
+def test_the_leeward_tree_is_driven_by_the_windward_trees_wake(tmp_path):
+    """Uniform 8 m/s (no tke in the approaching wind): the windward crown's shear makes
+    tke that its wake carries to the leeward tree, whose segments are then driven by
+    far more tke than the windward tree's [Selino 2011, Figs. 3.5 and 4.5]. The cache
+    carries the driving tke per segment."""
+    run = _run(tmp_path, "wake", 36)
+    tree = run.topology["segment_tree"]
+    k = np.mean([run[n]["segment_tke"] for n in run.frame_numbers[12:]], axis=0)
+    ratio = k[tree == 1].mean() / k[tree == 0].mean()
+    print(f"driving tke, leeward / windward tree: {ratio:.3g}")
+    assert ratio > 3.0
+    assert np.all(k >= TkeParameters().k_floor * (1 - 1e-6))
+
+
+def _windowed_tortuosity(run, skip=24, window=24):
+    """Median over tips and 1 s windows of path length / chord of the tip paths."""
+    frames = run.frame_numbers[skip:]
+    paths = np.stack([run[n]["tip_position"] for n in frames]).astype(np.float64)
+    values = []
+    for start in range(0, len(frames) - window, window):
+        part = paths[start : start + window + 1]
+        length = np.linalg.norm(np.diff(part, axis=0), axis=2).sum(axis=0)
+        chord = np.linalg.norm(part[-1] - part[0], axis=1)
+        values.append(length / np.maximum(chord, 1e-12))
+    return float(np.median(values))
+
+
+def test_tip_paths_are_more_tortuous_with_turbulence(tmp_path):
+    """Thesis Fig. 4.3: in light constant wind (3 m/s) the branch-tip motion paths with
+    synthesised turbulence are more tortuous than without. Log profile, so the
+    approaching wind carries the surface layer's tke; the same run with
+    turbulence.enabled: false has no synthesis. Both numbers are printed."""
+    log = "profile: {{type: log, roughness_length: 0.05, reference_height: 10}}"
+    common = {"profile: {{type: uniform}}": log, "speed: 8": "speed: 3"}
+    on = _run(tmp_path, "on", 96, **common)
+    off = _run(
+        tmp_path,
+        "off",
+        96,
+        **common,
+        **{"noise: {{size: 64}}": "noise: {{size: 64}}\nturbulence: {{enabled: false}}"},
+    )
+    with_t, without = _windowed_tortuosity(on), _windowed_tortuosity(off)
+    print(f"tip path length / chord over 1 s: {with_t:.3f} with, {without:.3f} without")
+    assert with_t > without

@@ -1,0 +1,317 @@
+"""Kernels of the tke budget [Selino 2011, §3.1; DESIGN §1 stages 4 and 6].
+
+Strain. Both methods return, per particle, the off-diagonal strain sum
+Q = sum_{i != j} S_ij^2 (1/s^2) of [3.4, 3.5], so that the production [3.3] is
+P = 2 nu_t Q with nu_t = C_mu k^2 / eps:
+
+- `strain_from_particles`, the thesis's method: velocities at six points x +- r e_a,
+  each the distance-weighted (1 - d/r) mean of the particles within radius r of the
+  point (found through a particle cell list), then central differences;
+- `cell_strain` + `sample_cells`, the grid variant: S_ij by central differences of the
+  cell-centred grid velocity over +- r cells, Q at the cell centres, interpolated
+  trilinearly to the particles (one sample per particle).
+
+Budget. `advance_k_eps` integrates [3.1, 3.2] over a step in closed form for the
+production rate Q the particle sees during the step (frozen over the step). With
+tau = k / eps, the two equations reduce to a Riccati equation for tau,
+
+    d tau / dt = a - b tau^2,   a = C_eps2 - 1,   b = (C_eps1 - 1) C_mu (2 Q),
+
+solved by tau = A tanh(c t + phi) (tau < A) or A coth(c t + phi) (tau > A), with
+A = sqrt(a / b), c = sqrt(a b); and d ln k / dt = 2 C_mu Q tau - 1 / tau integrates to
+logs of cosh and sinh. The step is exact for constant Q, so it is stable at any dt for
+this stiff system (no explicit step could take the early-decay rates eps / k ~ 1/dt).
+With Q = 0 it is the closed-form decay [3.6-3.8]: tau grows as tau0 + a t and
+k = k0 (1 + t / t0)^(-n), eps = eps0 (1 + t / t0)^(-(n + 1)), n = 1 / a,
+t0 = n k0 / eps0; stepping it from the current values composes exactly (t0 moves
+with the virtual origin), so no per-particle record of k0, eps0 is needed.
+"""
+
+import numpy as np
+from numba import njit, prange
+
+from treewind.kernels.transfer import sample_face
+
+
+@njit(cache=True, inline="always")
+def _log_cosh(x):
+    x = abs(x)
+    return x + np.log1p(np.exp(-2.0 * x)) - np.log(2.0)
+
+
+@njit(cache=True, inline="always")
+def _log_sinh(x):
+    """ln sinh x for x > 0."""
+    if x < 1e-8:
+        return np.log(x)
+    return x + np.log1p(-np.exp(-2.0 * x)) - np.log(2.0)
+
+
+@njit(cache=True)
+def k_eps_step(k, eps, q, dt, c_mu, c1, c2, production_threshold):
+    """One particle's (k, eps) after dt seconds at strain rate q = Q (1/s^2), before
+    floors. Decay [3.6-3.8] where production is below `production_threshold` x eps."""
+    a = c2 - 1.0
+    tau = k / eps
+    production = 2.0 * c_mu * q * k * tau  # P = nu_t 2 Q, nu_t = C_mu k tau
+    if production <= production_threshold * eps:
+        tau1 = tau + a * dt
+        k1 = k * (tau1 / tau) ** (-1.0 / a)
+        return k1, k1 / tau1
+    b = (c1 - 1.0) * c_mu * 2.0 * q
+    big = np.sqrt(a / b)
+    c = np.sqrt(a * b)
+    ratio = tau / big
+    if abs(ratio - 1.0) < 1e-12:
+        k1 = k * np.exp((2.0 * c_mu * q * big - 1.0 / big) * dt)
+        return k1, k1 / big
+    if ratio < 1.0:
+        phi = np.arctanh(ratio)
+        x1 = c * dt + phi
+        tau1 = big * np.tanh(x1)
+        log_growth = (_log_cosh(x1) - _log_cosh(phi)) / (c1 - 1.0) - (
+            _log_sinh(x1) - _log_sinh(phi)
+        ) / a
+    else:
+        phi = np.arctanh(1.0 / ratio)
+        x1 = c * dt + phi
+        tau1 = big / np.tanh(x1)
+        log_growth = (_log_sinh(x1) - _log_sinh(phi)) / (c1 - 1.0) - (
+            _log_cosh(x1) - _log_cosh(phi)
+        ) / a
+    k1 = k * np.exp(log_growth)
+    return k1, k1 / tau1
+
+
+@njit(cache=True, parallel=True)
+def advance_k_eps(tke, q, dt, c_mu, c1, c2, k_floor, eps_floor, production_threshold):
+    """Advance every particle's (k, eps) by dt: tke (n, 2) [k m^2/s^2, eps m^2/s^3] in
+    place, q (n,) 1/s^2 the off-diagonal strain sum; k and eps kept above the floors."""
+    for p in prange(tke.shape[0]):
+        k = max(tke[p, 0], k_floor)
+        eps = max(tke[p, 1], eps_floor)
+        k1, eps1 = k_eps_step(k, eps, q[p], dt, c_mu, c1, c2, production_threshold)
+        tke[p, 0] = max(k1, k_floor)
+        tke[p, 1] = max(eps1, eps_floor)
+
+
+# --- strain on the grid -----------------------------------------------------------------
+
+
+@njit(cache=True, parallel=True)
+def cell_strain(u, v, w, r, y_periodic, h, out):
+    """Q = sum_{i != j} S_ij^2 (1/s^2) at the cell centres, (nx, ny, nz) written to out.
+
+    The cell-centred velocity (face means) is differenced over +- r cells (r >= 1,
+    int), one-sided where the stencil leaves the box (wrapping in y when periodic).
+    """
+    nx, ny, nz = out.shape
+    for i in prange(nx):
+        i0, i1 = max(i - r, 0), min(i + r, nx - 1)
+        for j in range(ny):
+            if y_periodic:
+                j0, j1 = (j - r) % ny, (j + r) % ny
+                dyj = 2.0 * r
+            else:
+                j0, j1 = max(j - r, 0), min(j + r, ny - 1)
+                dyj = float(j1 - j0)
+            for k in range(nz):
+                k0, k1 = max(k - r, 0), min(k + r, nz - 1)
+                dxi = float(i1 - i0)
+                dzk = float(k1 - k0)
+                # d/dy and d/dz of the cell-centred u, d/dx and d/dz of v, d/dx, d/dy of w
+                du_dy = 0.5 * (u[i, j1, k] + u[i + 1, j1, k] - u[i, j0, k] - u[i + 1, j0, k])
+                du_dz = 0.5 * (u[i, j, k1] + u[i + 1, j, k1] - u[i, j, k0] - u[i + 1, j, k0])
+                dv_dx = 0.5 * (v[i1, j, k] + v[i1, j + 1, k] - v[i0, j, k] - v[i0, j + 1, k])
+                dv_dz = 0.5 * (v[i, j, k1] + v[i, j + 1, k1] - v[i, j, k0] - v[i, j + 1, k0])
+                dw_dx = 0.5 * (w[i1, j, k] + w[i1, j, k + 1] - w[i0, j, k] - w[i0, j, k + 1])
+                dw_dy = 0.5 * (w[i, j1, k] + w[i, j1, k + 1] - w[i, j0, k] - w[i, j0, k + 1])
+                du_dy = du_dy / (dyj * h) if dyj > 0 else 0.0
+                dw_dy = dw_dy / (dyj * h) if dyj > 0 else 0.0
+                du_dz = du_dz / (dzk * h) if dzk > 0 else 0.0
+                dv_dz = dv_dz / (dzk * h) if dzk > 0 else 0.0
+                dv_dx = dv_dx / (dxi * h) if dxi > 0 else 0.0
+                dw_dx = dw_dx / (dxi * h) if dxi > 0 else 0.0
+                s_xy = 0.5 * (du_dy + dv_dx)
+                s_xz = 0.5 * (du_dz + dw_dx)
+                s_yz = 0.5 * (dv_dz + dw_dy)
+                out[i, j, k] = 2.0 * (s_xy * s_xy + s_xz * s_xz + s_yz * s_yz)
+
+
+@njit(cache=True, parallel=True)
+def sample_cells(field, position, origin, h, y_periodic, out):
+    """Trilinear sample of a cell-centred field (nx, ny, nz) at each particle, (n,);
+    constant beyond the outer cell centres, wrapped in y when periodic."""
+    for p in prange(position.shape[0]):
+        gx = (position[p, 0] - origin[0]) / h
+        gy = (position[p, 1] - origin[1]) / h
+        gz = (position[p, 2] - origin[2]) / h
+        out[p] = sample_face(field, gx, gy, gz, 0.5, 0.5, 0.5, y_periodic)
+
+
+# --- strain from the particles (the thesis's method) ------------------------------------
+
+
+@njit(cache=True)
+def particle_cells(position, origin, h, nx, ny, nz, cell_start, order):
+    """Particle cell list by counting sort: the particles of cell c are
+    order[cell_start[c]:cell_start[c + 1]]; cell_start (nx ny nz + 1,) int64, order
+    (n,) int64. Particles outside the box are left out."""
+    ncell = nx * ny * nz
+    cell_start[:] = 0
+    n = position.shape[0]
+    cell = np.empty(n, dtype=np.int64)
+    for p in range(n):
+        i = int(np.floor((position[p, 0] - origin[0]) / h))
+        j = int(np.floor((position[p, 1] - origin[1]) / h))
+        k = int(np.floor((position[p, 2] - origin[2]) / h))
+        if 0 <= i < nx and 0 <= j < ny and 0 <= k < nz:
+            c = (i * ny + j) * nz + k
+            cell[p] = c
+            cell_start[c + 1] += 1
+        else:
+            cell[p] = -1
+    for c in range(ncell):
+        cell_start[c + 1] += cell_start[c]
+    fill = cell_start[:-1].copy()
+    for p in range(n):
+        c = cell[p]
+        if c >= 0:
+            order[fill[c]] = p
+            fill[c] += 1
+    return cell_start[ncell]
+
+
+@njit(cache=True)
+def _sphere_mean(x, y, z, radius, position, velocity, cell_start, order, origin, h, dims, wrap):
+    """Distance-weighted (1 - d/radius) mean velocity of the particles within `radius`
+    of (x, y, z); returns (ux, uy, uz, total weight). wrap: the box width in y when
+    periodic (0: no wrap)."""
+    nx, ny, nz = dims
+    r2 = radius * radius
+    sx = sy = sz = sw = 0.0
+    i0 = int(np.floor((x - radius - origin[0]) / h))
+    i1 = int(np.floor((x + radius - origin[0]) / h))
+    j0 = int(np.floor((y - radius - origin[1]) / h))
+    j1 = int(np.floor((y + radius - origin[1]) / h))
+    k0 = int(np.floor((z - radius - origin[2]) / h))
+    k1 = int(np.floor((z + radius - origin[2]) / h))
+    for i in range(max(i0, 0), min(i1, nx - 1) + 1):
+        for jj in range(j0, j1 + 1):
+            shift = 0.0
+            j = jj
+            if wrap > 0.0:
+                if j < 0:
+                    j += ny
+                    shift = -wrap
+                elif j >= ny:
+                    j -= ny
+                    shift = wrap
+            elif j < 0 or j >= ny:
+                continue
+            for k in range(max(k0, 0), min(k1, nz - 1) + 1):
+                c = (i * ny + j) * nz + k
+                for q in range(cell_start[c], cell_start[c + 1]):
+                    p = order[q]
+                    dx = position[p, 0] - x
+                    dy = position[p, 1] + shift - y
+                    dz = position[p, 2] - z
+                    d2 = dx * dx + dy * dy + dz * dz
+                    if d2 < r2:
+                        wgt = 1.0 - np.sqrt(d2) / radius
+                        sx += wgt * velocity[p, 0]
+                        sy += wgt * velocity[p, 1]
+                        sz += wgt * velocity[p, 2]
+                        sw += wgt
+    if sw > 0.0:
+        return sx / sw, sy / sw, sz / sw, sw
+    return 0.0, 0.0, 0.0, 0.0
+
+
+@njit(cache=True, parallel=True)
+def strain_from_particles(
+    position, velocity, cell_start, order, origin, h, nx, ny, nz, radius, wrap, out
+):
+    """Q = sum_{i != j} S_ij^2 (1/s^2) per particle, (n,) written to out, from the
+    six-point sampling of [Selino 2011, §3.1.1, Fig. 3.6]: velocities at x +- r e_a,
+    each the distance-weighted mean of the particles within r; central differences,
+    one-sided (against the particle's own neighbourhood mean) where a point has no
+    particle (outside the box)."""
+    dims = (nx, ny, nz)
+    for p in prange(position.shape[0]):
+        x, y, z = position[p, 0], position[p, 1], position[p, 2]
+        cx, cy, cz, cw = _sphere_mean(
+            x, y, z, radius, position, velocity, cell_start, order, origin, h, dims, wrap
+        )
+        grad = np.zeros((3, 3))  # grad[i, a] = dU_i / dx_a
+        for a in range(3):
+            ox = radius if a == 0 else 0.0
+            oy = radius if a == 1 else 0.0
+            oz = radius if a == 2 else 0.0
+            px, py, pz, pw = _sphere_mean(
+                x + ox,
+                y + oy,
+                z + oz,
+                radius,
+                position,
+                velocity,
+                cell_start,
+                order,
+                origin,
+                h,
+                dims,
+                wrap,
+            )
+            mx, my, mz, mw = _sphere_mean(
+                x - ox,
+                y - oy,
+                z - oz,
+                radius,
+                position,
+                velocity,
+                cell_start,
+                order,
+                origin,
+                h,
+                dims,
+                wrap,
+            )
+            if pw > 0.0 and mw > 0.0:
+                span = 2.0 * radius
+            elif pw > 0.0 and cw > 0.0:
+                mx, my, mz, span = cx, cy, cz, radius
+            elif mw > 0.0 and cw > 0.0:
+                px, py, pz, span = cx, cy, cz, radius
+            else:
+                continue
+            grad[0, a] = (px - mx) / span
+            grad[1, a] = (py - my) / span
+            grad[2, a] = (pz - mz) / span
+        s_xy = 0.5 * (grad[0, 1] + grad[1, 0])
+        s_xz = 0.5 * (grad[0, 2] + grad[2, 0])
+        s_yz = 0.5 * (grad[1, 2] + grad[2, 1])
+        out[p] = 2.0 * (s_xy * s_xy + s_xz * s_xz + s_yz * s_yz)
+
+
+# --- arboreal tke (per segment) ---------------------------------------------------------
+
+
+@njit(cache=True)
+def advance_arboreal(k_arb, eps_arb, k_sampled, eps_sampled, dt, n_arb, k_floor, eps_floor):
+    """Arboreal tke of each segment over dt [Selino 2011, §3.1.2, Fig. 3.4], in place.
+
+    k_arb, eps_arb (m,): the tke held by each segment and its dissipation rate;
+    k_sampled, eps_sampled (m,): the aeolian values sampled in the segment's proxies
+    this step (0 where no particle). k_arb first decays by [3.6] with exponent n_arb
+    from its current values (t0 = n_arb k / eps, stepped exactly as in `k_eps_step`);
+    where the sample is larger, the segment takes it (k and eps). Afterwards k_arb is
+    max(k_aeolian, k_arb), the tke that drives the segment.
+    """
+    for s in range(k_arb.shape[0]):
+        k, eps = max(k_arb[s], k_floor), max(eps_arb[s], eps_floor)
+        growth = 1.0 + dt * eps / (n_arb * k)  # 1 + dt / t0
+        k_arb[s] = max(k * growth ** (-n_arb), k_floor)
+        eps_arb[s] = max(eps * growth ** (-(n_arb + 1.0)), eps_floor)
+        if k_sampled[s] > k_arb[s]:
+            k_arb[s] = k_sampled[s]
+            eps_arb[s] = max(eps_sampled[s], eps_floor)

@@ -1,0 +1,152 @@
+"""The tke budget: aeolian k-epsilon on the wind particles, arboreal tke on the branch
+segments [Selino 2011, §3.1; DESIGN §1 stages 4 and 6]. Kernels and equations:
+`treewind.kernels.turbulence`.
+
+Aeolian (per particle, every wind step): the strain sum Q = sum_{i != j} S_ij^2 from
+the particles (the thesis's six-point sampling) or from the grid, then (k, eps) over
+the step in closed form; k and eps never fall below their floors, where they sit
+before the wind has met a tree. Arboreal (per segment): the tke a segment holds after
+the particles that brought it have gone, decaying by [3.6]; the larger of the two
+drives the segment's synthesised wind U = u + alpha sqrt(k) V [§3.2].
+
+Note on the decay exponent: the standard constants give n = 1 / (C_eps2 - 1) = 1.087;
+decaying grid turbulence is measured nearer n = 1.2-1.3 (Mohamed & LaRue 1990). The
+model keeps the standard constants (those of the thesis); `turbulence.c_eps2` and,
+for the segments, `turbulence.arboreal_decay_exponent` change them.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from treewind.kernels.turbulence import (
+    advance_arboreal,
+    advance_k_eps,
+    cell_strain,
+    particle_cells,
+    sample_cells,
+    strain_from_particles,
+)
+
+
+@dataclass(frozen=True)
+class TkeParameters:
+    c_mu: float = 0.09
+    c_eps1: float = 1.44
+    c_eps2: float = 1.92
+    k_floor: float = 1e-6  #: m^2/s^2
+    eps_floor: float = 1e-8  #: m^2/s^3
+    strain: str = "grid"  #: 'grid' | 'particles'
+    strain_radius: float = 1.0  #: sampling distance r, cells
+    #: production below this fraction of eps counts as none (pure decay [3.6-3.8])
+    production_threshold: float = 1e-6
+    #: tke of the approaching wind: 'equilibrium' (the neutral surface layer's, with a
+    #: log profile) or 'floor' (the thesis: none until the trees make it)
+    inflow: str = "equilibrium"
+
+    @property
+    def decay_exponent(self) -> float:
+        """n = 1 / (C_eps2 - 1) [Selino 2011, eq. 3.6]."""
+        return 1.0 / (self.c_eps2 - 1.0)
+
+
+KARMAN = 0.41  #: von Karman constant
+
+
+def inflow_tke(z: np.ndarray, profile, speed: float, params: TkeParameters) -> np.ndarray:
+    """(n, 2): k (m^2/s^2) and eps (m^2/s^3) of the approaching wind at heights z (n,) m.
+
+    'equilibrium' with a log profile: the neutral surface layer in which production
+    balances dissipation, k = u*^2 / sqrt(C_mu), eps = u*^3 / (kappa (z - d)), with
+    u* = kappa U_ref / ln((z_ref - d) / z0) (Pope 2000, §7.1 and §10.3; the standard
+    inflow of k-epsilon wind models). Otherwise (uniform or power profiles, or
+    'floor') the floors.
+    """
+    z = np.asarray(z, dtype=np.float64)
+    out = np.empty((len(z), 2))
+    out[:, 0], out[:, 1] = params.k_floor, params.eps_floor
+    if params.inflow != "equilibrium" or profile.kind != "log" or speed <= 0.0:
+        return out
+    z0, d = profile.roughness_length, profile.displacement_height
+    ustar = KARMAN * speed / np.log((profile.reference_height - d) / z0)
+    height = np.maximum(z - d, z0)
+    out[:, 0] = np.maximum(ustar**2 / np.sqrt(params.c_mu), params.k_floor)
+    out[:, 1] = np.maximum(ustar**3 / (KARMAN * height), params.eps_floor)
+    return out
+
+
+def particle_strain(flip, params: TkeParameters) -> np.ndarray:
+    """(n,) 1/s^2: Q = sum_{i != j} S_ij^2 at each particle of a FlipWind."""
+    n = flip.particle_count
+    q = np.empty(n)
+    nx, ny, nz = flip.shape
+    if params.strain == "grid":
+        cells = np.empty(flip.shape)
+        r = max(1, int(round(params.strain_radius)))
+        cell_strain(flip.u, flip.v, flip.w, r, flip.y_periodic, flip.h, cells)
+        sample_cells(cells, flip.position, flip.origin, flip.h, flip.y_periodic, q)
+        return q
+    cell_start = np.zeros(nx * ny * nz + 1, dtype=np.int64)
+    order = np.empty(n, dtype=np.int64)
+    particle_cells(flip.position, flip.origin, flip.h, nx, ny, nz, cell_start, order)
+    wrap = ny * flip.h if flip.y_periodic else 0.0
+    strain_from_particles(
+        flip.position,
+        flip.velocity,
+        cell_start,
+        order,
+        flip.origin,
+        flip.h,
+        nx,
+        ny,
+        nz,
+        params.strain_radius * flip.h,
+        wrap,
+        q,
+    )
+    return q
+
+
+def advance_aeolian(flip, params: TkeParameters, dt: float) -> None:
+    """Stage 4: every particle's (k, eps) over dt, in place in flip.tke (n, 2)."""
+    q = particle_strain(flip, params)
+    advance_k_eps(
+        flip.tke,
+        q,
+        dt,
+        params.c_mu,
+        params.c_eps1,
+        params.c_eps2,
+        params.k_floor,
+        params.eps_floor,
+        params.production_threshold,
+    )
+
+
+class ArborealTke:
+    """Stage 6: the tke each segment holds, and the tke that drives it.
+
+    k, eps (m,) m^2/s^2, m^2/s^3; n_arb the decay exponent of [3.6] (artist-set,
+    default the model's n)."""
+
+    def __init__(self, segment_count: int, params: TkeParameters, n_arb: float | None = None):
+        self.params = params
+        self.n_arb = params.decay_exponent if n_arb is None else float(n_arb)
+        self.k = np.full(segment_count, params.k_floor)
+        self.eps = np.full(segment_count, params.eps_floor)
+
+    def update(self, k_sampled: np.ndarray, eps_sampled: np.ndarray, dt: float) -> np.ndarray:
+        """Advance by dt with this step's aeolian samples (m,) (0 or NaN where a segment
+        has no particle); returns the driving tke max(k_aeolian, k_arb), (m,) m^2/s^2."""
+        p = self.params
+        advance_arboreal(
+            self.k,
+            self.eps,
+            np.nan_to_num(k_sampled, nan=0.0),
+            np.nan_to_num(eps_sampled, nan=0.0),
+            dt,
+            self.n_arb,
+            p.k_floor,
+            p.eps_floor,
+        )
+        return self.k.copy()
