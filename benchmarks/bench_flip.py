@@ -42,6 +42,15 @@ output: {cache: {enabled: false}}
 """
 
 
+def _peak_rss() -> int:
+    """This process's peak resident memory in bytes (VmHWM: getrusage's maxrss carries
+    the parent's peak across exec on Linux)."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) * 1024
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
 def _box(shape, steps) -> dict:
     """One empty box, in this process: medians per step and per stage, peak memory."""
     import numpy as np
@@ -49,7 +58,7 @@ def _box(shape, steps) -> dict:
     from treewind.physics.flip import FlipParameters, FlipWind
     from treewind.physics.wind import PrescribedWind, Profile
 
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    before = _peak_rss()
     wind = PrescribedWind([0.0], [5.0], Profile(kind="uniform"))
     params = FlipParameters(origin=(0.0, -shape[1] / 2, 0.0), size=shape, cell=1.0, seed=0)
     flip = FlipWind(params, wind)
@@ -67,7 +76,7 @@ def _box(shape, steps) -> dict:
         times.append(time.perf_counter() - t0)
         stages.append(dict(flip.stage_seconds))
         t += dt
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 - before
+    peak = _peak_rss() - before
     n = flip.particle_count
     median = statistics.median(times)
     return {

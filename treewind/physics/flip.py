@@ -402,13 +402,17 @@ class FlipWind:
         # thin crowded cells: keep `target` of each, chosen at random
         crowded = np.flatnonzero(flat > p.thin_above * target)
         if crowded.size:
-            order = np.lexsort((self.rng.random(kept), cell_of))
-            sorted_cells = cell_of[order]
+            # rank the particles of the crowded cells only, in random order per cell
+            in_crowded = np.zeros(flat.size, dtype=bool)
+            in_crowded[crowded] = True
+            candidates = np.flatnonzero(in_crowded[cell_of])
+            cells = cell_of[candidates]
+            order = np.lexsort((self.rng.random(len(candidates)), cells))
+            sorted_cells = cells[order]
             first = np.searchsorted(sorted_cells, sorted_cells, side="left")
-            rank = np.arange(kept) - first
-            drop = np.isin(sorted_cells, crowded) & (rank >= target)
+            rank = np.arange(len(order)) - first
             keep = np.ones(kept, dtype=bool)
-            keep[order[drop]] = False
+            keep[candidates[order[rank >= target]]] = False
             source, cell_of = source[keep], cell_of[keep]
         self.particles.keep(source)
         # refill sparse cells with the grid velocity
