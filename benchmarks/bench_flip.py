@@ -19,27 +19,19 @@ from tempfile import TemporaryDirectory
 ROOT = Path(__file__).resolve().parents[1]
 SIZES = (((32, 16, 16), 20), ((64, 32, 32), 10), ((128, 64, 64), 5))
 
-STAND = """
-seed: 0
-time: {fps: 24, duration: 2.0, cfl: 1.0, max_substeps: 16}
-domain: {size: [96.0, 48.0, 32.0], cell: 1.6, particles_per_cell: 8, lateral: periodic}
-wind:
-  model: flip
-  profile: {type: log, roughness_length: 0.1, reference_height: 10.0}
-  event: [{t: 0.0, speed: 12.0}, {t: 1.0, speed: 15.0}]
-  prescribed_tke: 1.0
-coupling: {two_way: true}
-branches: {twist_stiffness_ratio: 1.0}
-stand:
-  layout: jittered
-  rows: 3
-  cols: 6
-  spacing: [8.0, 8.0]
-  jitter: 1.0
-  origin: [24.0, -20.0]
-  tree: {source: weberpenn, species: quaking_aspen}
-output: {cache: {enabled: false}}
-"""
+STAND_CONFIG = ROOT / "configs" / "flip_stand.yaml"
+
+
+def _stand_config():
+    """configs/flip_stand.yaml, 2 s, no cache written."""
+    import yaml
+
+    from treewind.config import parse_config
+
+    data = yaml.safe_load(STAND_CONFIG.read_text())
+    data["time"]["duration"] = 2.0
+    data["output"] = {"cache": {"enabled": False}}
+    return parse_config(yaml.safe_dump(data), source=str(STAND_CONFIG))
 
 
 def _peak_rss() -> int:
@@ -132,10 +124,9 @@ def _tke_cost() -> list[dict]:
 
 
 def _stand() -> dict:
-    from treewind.config import parse_config
     from treewind.simulation import Simulation
 
-    config = parse_config(STAND)
+    config = _stand_config()
     with TemporaryDirectory() as tmp:
         sim = Simulation(config, Path(tmp) / "warm")
         sim.run(frames=1)  # warm-up
