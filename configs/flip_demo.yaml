@@ -55,3 +55,8 @@ trees:
 
 output:
   dir: out/flip_demo
+  exr:                      # slices of the wind: exr/<name>.NNNN.exr (u.x u.y u.z k eps)
+    every: 6                # frames
+    slices:
+      xz_center: {axis: y, at: 0.0}   # the vertical plane through the tree, along the wind
+      canopy: {axis: z, at: 8.0}      # a horizontal plane through the crown

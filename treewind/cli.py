@@ -50,7 +50,9 @@ def cli():
     Commands available in this release:
 
     \b
-      treewind simulate configs/demo.yaml   run a config: npz cache per frame
+      treewind simulate configs/demo.yaml   run a config: npz cache per frame,
+                                         EXR wind slices
+      treewind slices out/run           quick-look PNGs of a run's EXR slices
       treewind tree quaking_aspen --stats -o aspen.glb   build and inspect one tree
       treewind noise -o texture.exr     the spectral noise velocity texture
       treewind config check run.yaml    validate a run config, print it resolved
@@ -275,12 +277,6 @@ def simulate(config_file, out_dir, frames, resume, overwrite, dry_run):
         )
     if resume and not existing:
         raise InputError(f"{out}: no run to resume (no run.json); run without --resume.")
-    if config.output.exr.slices:
-        click.echo(
-            "note: output.exr slices are not written by this release (the EXR "
-            "writer comes with the outputs issue); the cache is.",
-            err=True,
-        )
     started = time.perf_counter()
     sim = Simulation(config, out)
     click.echo(f"set up in {time.perf_counter() - started:.1f} s", err=True)
@@ -341,6 +337,50 @@ def simulate(config_file, out_dir, frames, resume, overwrite, dry_run):
 
 
 # --- treewind tree ------------------------------------------------------------------
+
+
+@cli.command()
+@click.argument("run_dir", metavar="RUN_DIR", type=click.Path(file_okay=False))
+@click.option("--png", "png", is_flag=True, help="Render each slice as a PNG (the default).")
+@click.option("--name", "names", multiple=True, help="Only the slices of this name (repeatable).")
+@click.option("--every", default=1, show_default=True, type=click.IntRange(min=1),
+              help="Only every N-th file of each slice.")  # fmt: skip
+@reports_input_errors
+def slices(run_dir, png, names, every):
+    """Quick-look PNGs of a run's EXR wind slices.
+
+    Each RUN_DIR/exr/NAME.NNNN.exr becomes RUN_DIR/exr_png/NAME.NNNN.png: wind speed and
+    tke side by side with colour bars, axes in metres.
+
+    \b
+      treewind slices out/flip_demo
+      treewind slices out/flip_demo --name canopy --every 4
+    """
+    from treewind.analysis.plots import plot_slice
+    from treewind.io.slices import read_slice
+
+    run = Path(run_dir)
+    folder = run / "exr"
+    files = sorted(folder.glob("*.exr")) if folder.is_dir() else []
+    if names:
+        files = [f for f in files if f.name.split(".")[0] in names]
+    if not files:
+        wanted = f" named {', '.join(names)}" if names else ""
+        raise InputError(
+            f"{run}: no EXR slices{wanted} in {folder} (a run writes them when its config"
+            " has output.exr.slices)."
+        )
+    by_name: dict[str, list[Path]] = {}
+    for f in files:
+        by_name.setdefault(f.name.split(".")[0], []).append(f)
+    chosen = [f for group in by_name.values() for f in group[::every]]
+    out = run / "exr_png"
+    from tqdm import tqdm
+
+    for f in tqdm(chosen, unit="slice", disable=not sys.stderr.isatty()):
+        channels, attributes = read_slice(f)
+        plot_slice(channels, attributes, out / (f.stem + ".png"))
+    click.echo(f"wrote {len(chosen)} PNG(s) to {out}")
 
 
 def _parse_params(pairs) -> dict:

@@ -33,7 +33,9 @@ from treewind.config import TreewindConfig, dump_resolved
 from treewind.errors import TreewindInputError
 from treewind.io import cache
 from treewind.io.atomic import atomic_path
+from treewind.io.slices import slice_path, slice_points, write_slice
 from treewind.kernels.drag import segment_drag
+from treewind.kernels.turbulence import sample_cells
 from treewind.physics.branches import BranchDynamics, BranchParameters, build_forest
 from treewind.physics.flip import FlipParameters, FlipWind
 from treewind.physics.noise import NoiseParameters, NoiseSampler, build_noise_texture
@@ -436,6 +438,11 @@ class Simulation:
         except SimulationError as exc:
             self._write_info("failed", written, started, str(exc))
             raise
+        except OSError as exc:  # disk full, unwritable folder: every completed frame stays
+            self._write_info(
+                "failed", written, started, f"cannot write {exc.filename}: {exc.strerror}"
+            )
+            raise
         self._write_info(
             "complete" if written >= self.config.time.frame_count else "partial", written, started
         )
@@ -449,12 +456,61 @@ class Simulation:
         writers = []
         if c.enabled:
             writers.append((lambda f: f % c.every == 0 or f == last, self._write_frame))
+        e = self.config.output.exr
+        if e.slices:
+            writers.append((lambda f: f % e.every == 0 or f == last, self._write_slices))
         writers.append((lambda f: True, self._write_checkpoint))
         return writers
 
+    def _write_slices(self, frame: int) -> None:
+        """The EXR slices of the wind at the end of `frame` (`treewind.io.slices`)."""
+        e, d = self.config.output.exr, self.config.domain
+        t = frame / self.fps
+        cell_tke = None
+        if self.flip is not None and self.tke_params is not None:
+            cell_tke = self.flip.cell_tke()
+        for name, plane in e.slices.items():
+            points, corner = slice_points(d.origin, d.size, d.cell, plane.axis, plane.at)
+            flat = points.reshape(-1, 3)
+            tke = np.zeros((len(flat), 2))
+            if self.flip is not None:
+                velocity = self.flip.grid_velocity(flat)
+                source = "none"
+                if cell_tke is not None:
+                    source = "budget"
+                    fl = self.flip
+                    for c in range(2):
+                        sample_cells(
+                            np.ascontiguousarray(cell_tke[..., c]),
+                            flat,
+                            fl.origin,
+                            fl.h,
+                            fl.y_periodic,
+                            tke[:, c],
+                        )
+            else:
+                velocity = self.wind.velocity(flat, t)
+                source = "prescribed" if self.config.turbulence.enabled else "none"
+                if source == "prescribed":
+                    tke[:, 0] = self.config.wind.prescribed_tke
+            shape = points.shape[:2]
+            write_slice(
+                slice_path(self.out_dir, name, frame),
+                velocity.reshape(*shape, 3),
+                tke.reshape(*shape, 2),
+                corner,
+                plane.axis,
+                plane.at,
+                d.cell,
+                t,
+                frame,
+                source,
+                half=e.half,
+            )
+
     def _remove_leftovers(self) -> None:
         """Temporary files of a run that was killed outright (no clean-up possible)."""
-        for folder in (self.out_dir, self.out_dir / "cache"):
+        for folder in [self.out_dir] + [self.out_dir / f for f in ("cache", "exr", "gltf")]:
             if folder.is_dir():
                 for path in folder.glob(".*.partial*"):
                     path.unlink(missing_ok=True)

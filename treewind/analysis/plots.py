@@ -77,3 +77,37 @@ def plot_noise_spectrum(texture: NoiseTexture, path: str | os.PathLike) -> Path:
         fig.savefig(tmp, format="png")
     plt.close(fig)
     return Path(path)
+
+
+def plot_slice(channels: dict, attributes: dict, path: str | os.PathLike) -> Path:
+    """Quick look at one EXR slice: wind speed |u| and k side by side, each with its
+    colour bar, axes in metres (`treewind.io.slices` for the layout)."""
+    plt = _pyplot()
+    speed = np.sqrt(sum(channels[f"u.{c}"].astype(np.float64) ** 2 for c in "xyz"))
+    k = channels["k"].astype(np.float64)
+    rows, cols = speed.shape
+    cell = attributes["treewind:cell"]
+    origin = np.asarray(attributes["treewind:origin"], dtype=np.float64)
+    col_axis = "xyz".index(attributes["treewind:columns"])
+    row_axis = "xyz".index(attributes["treewind:rows"])
+    left, bottom = origin[col_axis] - cell / 2, origin[row_axis] - cell / 2
+    extent = (left, left + cols * cell, bottom, bottom + rows * cell)
+    aspect = rows / cols
+    fig, axes = plt.subplots(1, 2, figsize=(11, max(2.5, 5.2 * aspect) + 0.8), dpi=110)
+    for ax, field, label, cmap in (
+        (axes[0], speed, "|u| (m/s)", "viridis"),
+        (axes[1], k, "k (m²/s²)", "magma"),
+    ):
+        image = ax.imshow(field, extent=extent, origin="upper", cmap=cmap, interpolation="nearest")
+        ax.set_xlabel(f"{attributes['treewind:columns']} (m)")
+        ax.set_ylabel(f"{attributes['treewind:rows']} (m)")
+        fig.colorbar(image, ax=ax, label=label, shrink=0.85)
+    fig.suptitle(
+        f"{Path(path).stem}: {attributes['treewind:axis']} = {attributes['treewind:at']:g} m,"
+        f" t = {attributes['treewind:time']:.2f} s (frame {attributes['treewind:frame']})"
+    )
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+    return Path(path)
