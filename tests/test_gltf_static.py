@@ -74,8 +74,15 @@ def read_accessor(gltf: pygltflib.GLTF2, index: int) -> np.ndarray:
     """The data of accessor `index` of a .glb read by pygltflib: (count,) or (count, k)."""
     accessor = gltf.accessors[index]
     view = gltf.bufferViews[accessor.bufferView]
-    dtype = {pygltflib.FLOAT: np.float32, pygltflib.UNSIGNED_INT: np.uint32}[accessor.componentType]
-    k = {pygltflib.SCALAR: 1, pygltflib.VEC3: 3, pygltflib.VEC4: 4}[accessor.type]
+    dtype = {
+        pygltflib.FLOAT: np.float32,
+        pygltflib.UNSIGNED_INT: np.uint32,
+        pygltflib.UNSIGNED_SHORT: np.uint16,
+        pygltflib.SHORT: np.int16,
+    }[accessor.componentType]
+    k = {pygltflib.SCALAR: 1, pygltflib.VEC3: 3, pygltflib.VEC4: 4, pygltflib.MAT4: 16}[
+        accessor.type
+    ]
     start = (view.byteOffset or 0) + (accessor.byteOffset or 0)
     data = np.frombuffer(gltf.binary_blob(), dtype=dtype, count=accessor.count * k, offset=start)
     return data.reshape(accessor.count, k) if k > 1 else data

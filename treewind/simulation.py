@@ -443,10 +443,33 @@ class Simulation:
                 "failed", written, started, f"cannot write {exc.filename}: {exc.strerror}"
             )
             raise
-        self._write_info(
-            "complete" if written >= self.config.time.frame_count else "partial", written, started
-        )
+        complete = written >= self.config.time.frame_count
+        if complete:
+            t0 = time.perf_counter()
+            self._write_gltf()
+            self.stage_time["output"] += time.perf_counter() - t0
+        self._write_info("complete" if complete else "partial", written, started)
         return written
+
+    def _write_gltf(self) -> list[Path]:
+        """The animated glTF of the finished run, from its cache (`treewind.io.gltf_anim`):
+        gltf/stand.glb, or gltf/treeNNN.glb per tree."""
+        from treewind.io.gltf_anim import write_animated_glb
+
+        g = self.config.output.gltf
+        if not (g.enabled and self.config.output.cache.enabled):
+            return []
+        run = cache.open_run(self.out_dir)
+        folder = self.out_dir / "gltf"
+        groups = (
+            [(folder / f"tree{t:03d}.glb", [t]) for t in range(self.forest.tree_count)]
+            if g.per_tree
+            else [(folder / "stand.glb", None)]
+        )
+        return [
+            write_animated_glb(path, run, trees, quantize=g.quantize, max_joints=g.max_joints)
+            for path, trees in groups
+        ]
 
     def _writers(self, last: int) -> list:
         """Scheduled outputs, in order: [(due(frame) -> bool, write(frame))]. The

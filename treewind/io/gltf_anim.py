@@ -1,0 +1,286 @@
+"""The run as animated glTF 2.0: skinned trees with one joint per segment [DESIGN §7;
+issue 7, §1]. Written with pygltflib from a run's cache (so a resumed run's file holds
+every frame, and the file is made once the cache is complete).
+
+Per tree: a skin whose joints are nodes in the tree's hierarchy (joint j's node
+translation is its rest offset in its parent joint's frame, fixed; its rotation is
+animated), inverse bind matrices of the rest pose, and one node holding the skinned
+mesh: tapered tubes per segment (`tree_mesh.tube_mesh`) and leaf cards
+(`tree_mesh.leaf_mesh`), each vertex bound with weight 1 to its segment's joint.
+Mesh nodes and the root joints sit at the scene's top level (a skinned mesh's own node
+transform is ignored by viewers, so it gets none).
+
+One animation, "wind": a LINEAR rotation channel per joint, all sharing one time
+accessor (the cached frames' times, s). Rotations are float32 or, with `quantize`,
+normalised int16 (allowed for rotation outputs by the core spec); consecutive keys are
+kept on one hemisphere so that interpolation takes the short way.
+
+`max_joints` merges chains of segments into one joint for engines with bone limits: a
+chain (segments continuing their parent, the only child) follows its first segment,
+and while a tree still has too many joints the chains of its highest branch order are
+merged into their parents' joints. A merged chain bends as one rigid piece.
+
+The simulation is z up; glTF is y up. The conversion C (x, y, z) -> (x, z, -y) is a
+rotation, so translations and the vector parts of rotation quaternions map by C alike;
+it is applied here and nowhere else [DESIGN §6].
+"""
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pygltflib
+
+from treewind import quaternion as quat
+from treewind.io.cache import Run
+from treewind.io.gltf_static import LEAF_COLOR, WOOD_COLOR, GlbBuilder
+from treewind.io.tree_mesh import leaf_mesh, tube_mesh, z_up_to_y_up
+from treewind.kernels.branches import posed_frames
+from treewind.state import TreeModel
+from treewind.trees.measures import rest_pose
+
+
+def tree_from_topology(topology: dict, tree: int) -> TreeModel:
+    """The geometry of tree `tree` of a run's topology as a TreeModel (local indices;
+    the material fields, which the meshes do not use, are zero)."""
+    first, last = int(topology["tree_first"][tree]), int(topology["tree_first"][tree + 1])
+    m = last - first
+    parent = topology["segment_parent"][first:last].astype(np.int64)
+    parent = np.where(parent >= 0, parent - first, -1).astype(np.int32)
+    leaves = np.flatnonzero((topology["leaf_segment"] >= first) & (topology["leaf_segment"] < last))
+    leaf_segment = (topology["leaf_segment"][leaves] - first).astype(np.int32)
+    return TreeModel(
+        name=f"tree{tree:03d}",
+        segment_parent=parent,
+        segment_rest_offset=topology["segment_rest_offset"][first:last],
+        segment_rest_rotation=topology["segment_rest_rotation"][first:last],
+        segment_length=topology["segment_length"][first:last],
+        segment_radius_base=topology["segment_radius_base"][first:last],
+        segment_radius_tip=topology["segment_radius_tip"][first:last],
+        segment_density=np.zeros(m),
+        segment_youngs_modulus=np.zeros(m),
+        segment_leaf_area=topology["segment_leaf_area"][first:last],
+        segment_leaf_count=np.bincount(leaf_segment, minlength=m).astype(np.int32),
+        segment_branch=np.zeros(m, dtype=np.int32),
+        segment_order=topology["segment_order"][first:last].astype(np.int32),
+        leaf_segment=leaf_segment,
+        leaf_offset=topology["leaf_offset"][leaves],
+        leaf_rotation=topology["leaf_rotation"][leaves],
+        leaf_size=topology["leaf_size"][leaves],
+    )
+
+
+def joint_groups(parent: np.ndarray, order: np.ndarray, max_joints: int | None) -> np.ndarray:
+    """(m,) int64: the segment whose joint each segment follows (itself when kept).
+
+    All segments are kept when max_joints is None or the tree has no more segments."""
+    m = len(parent)
+    if max_joints is None or m <= max_joints:
+        return np.arange(m)
+    children = np.bincount(parent[parent >= 0], minlength=m)
+    starts = np.ones(m, dtype=bool)  # chain starts: roots, and segments not continuing
+    has_parent = parent >= 0
+    p = parent[has_parent]
+    starts[has_parent] = (children[p] != 1) | (order[has_parent] != order[p])
+    keep = starts.copy()
+    level = int(order.max())
+    while keep.sum() > max_joints and level > 0:
+        keep[order >= level] = False
+        keep[parent < 0] = True
+        level -= 1
+    group = np.empty(m, dtype=np.int64)
+    for i in range(m):  # parents come first
+        group[i] = i if keep[i] or parent[i] < 0 else group[parent[i]]
+    return group
+
+
+def _to_y_up_quat(q: np.ndarray) -> np.ndarray:
+    """(n, 4) (w, x, y, z) z-up -> (n, 4) glTF order (x, y, z, w) in y-up axes."""
+    v = z_up_to_y_up(q[:, 1:])
+    return np.column_stack([v, q[:, 0]])
+
+
+def _matrix(base: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """(n, 4, 4) rigid transforms from positions (n, 3) and (w, x, y, z) rotations."""
+    n = len(base)
+    out = np.zeros((n, 4, 4))
+    for c in range(3):
+        e = np.zeros((n, 3))
+        e[:, c] = 1.0
+        out[:, :3, c] = quat.rotate(rotation, e)
+    out[:, :3, 3] = base
+    out[:, 3, 3] = 1.0
+    return out
+
+
+def write_animated_glb(
+    path: str | os.PathLike,
+    run: Run,
+    trees: list[int] | None = None,
+    quantize: bool = False,
+    max_joints: int | None = None,
+    sides: int = 6,
+) -> Path:
+    """Write trees `trees` (default: all) of `run` with the cached frames' motion."""
+    topology = run.topology
+    frames = run.frame_numbers
+    if not frames:
+        raise ValueError(f"{run.dir}: no cached frames to animate")
+    count = int(len(topology["tree_first"]) - 1)
+    trees = list(range(count)) if trees is None else list(trees)
+    joint_rotation = np.stack([run[f]["joint_rotation"] for f in frames]).astype(np.float64)
+    times = np.array([run[f]["time"] for f in frames], dtype=np.float32)
+
+    glb = GlbBuilder()
+    wood = glb.add_material("bark", WOOD_COLOR, roughness=0.9)
+    leaf = glb.add_material("leaf", LEAF_COLOR, roughness=0.6, double_sided=True)
+    time_accessor = glb.add_accessor(times, None, with_bounds=True)
+    scene_nodes, channels, samplers = [], [], []
+    for t in trees:
+        model = tree_from_topology(topology, t)
+        first = int(topology["tree_first"][t])
+        m = model.segment_count
+        group = joint_groups(model.segment_parent, model.segment_order, max_joints)
+        kept = np.flatnonzero(group == np.arange(m))
+        joint_of = np.searchsorted(kept, group)  # segment -> joint index in the skin
+        kept_parent = np.array(
+            [-1 if model.segment_parent[s] < 0 else joint_of[model.segment_parent[s]] for s in kept]
+        )
+        pose = rest_pose(model)
+        rest_world = _matrix(pose.base[kept], pose.rotation[kept])
+        # --- joint nodes: fixed translation in the parent joint's frame ---
+        local_rest = rest_world.copy()
+        has = kept_parent >= 0
+        local_rest[has] = np.linalg.inv(rest_world[kept_parent[has]]) @ rest_world[has]
+        offset = z_up_to_y_up(local_rest[:, :3, 3])
+        node0 = len(glb.gltf.nodes)
+        for j, s in enumerate(kept):
+            glb.gltf.nodes.append(
+                pygltflib.Node(name=f"{model.name}/segment{s}", translation=offset[j].tolist())
+            )
+        for j in np.flatnonzero(has):
+            glb.gltf.nodes[node0 + kept_parent[j]].children.append(node0 + int(j))
+        # --- animation: local rotation of each joint at each cached frame ---
+        base = np.empty((m, 3))
+        world = np.empty((m, 4))
+        local = np.empty((len(frames), len(kept), 4))
+        for n in range(len(frames)):
+            posed_frames(
+                model.segment_parent,
+                model.segment_rest_offset,
+                model.segment_rest_rotation,
+                np.ascontiguousarray(joint_rotation[n, first : first + m]),
+                base,
+                world,
+            )
+            q = world[kept].copy()
+            q[has] = quat.multiply(quat.conjugate(world[kept[kept_parent[has]]]), q[has])
+            local[n] = q
+        # one hemisphere along each joint's keys, then glTF order and axes
+        for n in range(1, len(frames)):
+            flip = np.sum(local[n] * local[n - 1], axis=1) < 0.0
+            local[n, flip] *= -1.0
+        keys = _to_y_up_quat(local.reshape(-1, 4)).reshape(len(frames), len(kept), 4)
+        keys = np.ascontiguousarray(keys.transpose(1, 0, 2))  # (joints, frames, 4)
+        if quantize:
+            data = np.round(np.clip(keys, -1.0, 1.0) * 32767.0).astype(np.int16)
+            component, normalized = pygltflib.SHORT, True
+        else:
+            data = keys.astype(np.float32)
+            component, normalized = pygltflib.FLOAT, False
+        view = glb.add_buffer_view(data.tobytes(), None, None)
+        per_joint = data[0].nbytes
+        for j in range(len(kept)):
+            glb.gltf.accessors.append(
+                pygltflib.Accessor(
+                    bufferView=view,
+                    byteOffset=j * per_joint,
+                    componentType=component,
+                    normalized=normalized or None,
+                    count=len(frames),
+                    type=pygltflib.VEC4,
+                )
+            )
+            samplers.append(
+                pygltflib.AnimationSampler(
+                    input=time_accessor,
+                    output=len(glb.gltf.accessors) - 1,
+                    interpolation="LINEAR",
+                )
+            )
+            channels.append(
+                pygltflib.AnimationChannel(
+                    sampler=len(samplers) - 1,
+                    target=pygltflib.AnimationChannelTarget(node=node0 + j, path="rotation"),
+                )
+            )
+        # rest rotations on the nodes (what a viewer shows without the animation)
+        rest_local = _to_y_up_quat(local[0])
+        for j in range(len(kept)):
+            glb.gltf.nodes[node0 + j].rotation = rest_local[j].tolist()
+        # --- the skin: inverse bind matrices of the rest pose, in y-up axes ---
+        convert = np.zeros((4, 4))
+        convert[0, 0], convert[1, 2], convert[2, 1], convert[3, 3] = 1.0, 1.0, -1.0, 1.0
+        bind = convert @ rest_world @ convert.T
+        inverse_bind = np.linalg.inv(bind).transpose(0, 2, 1).reshape(-1, 16)  # column-major
+        ibm_view = glb.add_buffer_view(inverse_bind.astype(np.float32).tobytes(), None, None)
+        glb.gltf.accessors.append(
+            pygltflib.Accessor(
+                bufferView=ibm_view,
+                componentType=pygltflib.FLOAT,
+                count=len(kept),
+                type=pygltflib.MAT4,
+            )
+        )
+        roots = [node0 + int(j) for j in np.flatnonzero(~has)]
+        glb.gltf.skins.append(
+            pygltflib.Skin(
+                name=model.name,
+                inverseBindMatrices=len(glb.gltf.accessors) - 1,
+                joints=list(range(node0, node0 + len(kept))),
+                skeleton=roots[0] if len(roots) == 1 else None,
+            )
+        )
+        skin = len(glb.gltf.skins) - 1
+        # --- the skinned mesh: wood and leaves, each vertex on its segment's joint ---
+        primitives = []
+        parts = [(tube_mesh(model, pose, sides=sides), wood)]
+        if model.leaf_count:
+            parts.append((leaf_mesh(model, pose), leaf))
+        for (vertices, normals, faces, segment), material in parts:
+            joints = np.zeros((len(vertices), 4), dtype=np.uint16)
+            joints[:, 0] = joint_of[segment]
+            weights = np.zeros((len(vertices), 4), dtype=np.float32)
+            weights[:, 0] = 1.0
+            attributes = pygltflib.Attributes(
+                POSITION=glb.add_accessor(
+                    z_up_to_y_up(vertices.astype(np.float32)),
+                    pygltflib.ARRAY_BUFFER,
+                    with_bounds=True,
+                ),
+                NORMAL=glb.add_accessor(
+                    z_up_to_y_up(normals.astype(np.float32)), pygltflib.ARRAY_BUFFER
+                ),
+                JOINTS_0=glb.add_accessor(joints, pygltflib.ARRAY_BUFFER),
+                WEIGHTS_0=glb.add_accessor(weights, pygltflib.ARRAY_BUFFER),
+            )
+            indices = glb.add_accessor(
+                faces.astype(np.uint32).reshape(-1), pygltflib.ELEMENT_ARRAY_BUFFER
+            )
+            primitives.append(
+                pygltflib.Primitive(
+                    attributes=attributes,
+                    indices=indices,
+                    material=material,
+                    mode=pygltflib.TRIANGLES,
+                )
+            )
+        glb.gltf.meshes.append(pygltflib.Mesh(name=model.name, primitives=primitives))
+        glb.gltf.nodes.append(
+            pygltflib.Node(name=f"{model.name}/mesh", mesh=len(glb.gltf.meshes) - 1, skin=skin)
+        )
+        scene_nodes += [len(glb.gltf.nodes) - 1] + roots
+    glb.gltf.animations = [pygltflib.Animation(name="wind", samplers=samplers, channels=channels)]
+    glb.gltf.scenes = [pygltflib.Scene(name="stand", nodes=scene_nodes)]
+    glb.gltf.scene = 0
+    return glb.save(path)
