@@ -33,6 +33,10 @@ demo: install
 	$(BIN)/treewind noise --size 512 --fps 24 --min-freq 1.6 --max-freq 7 \
 	    --mean-wind 1 --kappa 1 --seed 0 \
 	    -o out/demo/noise.exr -o out/demo/noise.png --spectrum-plot out/demo/spectrum.png
+	$(BIN)/treewind slices out/demo
+	@echo "demo outputs in out/demo: cache/ (npz per frame), gltf/stand.glb (animated),"
+	@echo "  usd/stand.usdc, exr/ (wind slices) and exr_png/ (their previews),"
+	@echo "  quaking_aspen.glb (the tree at rest), noise.exr/.png and spectrum.png"
 
 test: install
 	$(BIN)/python -m pytest

@@ -12,6 +12,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_branches  # noqa: E402
 import bench_flip  # noqa: E402
 import bench_noise  # noqa: E402
+import bench_outputs  # noqa: E402
 import bench_trees  # noqa: E402
 import machine  # noqa: E402
 
@@ -19,7 +20,13 @@ import machine  # noqa: E402
 def main() -> int:
     info = machine.describe()
     print("machine: " + ", ".join(f"{k} {v}" for k, v in info.items()))
-    rows = bench_noise.run() + bench_trees.run() + bench_branches.run() + bench_flip.run()
+    rows = (
+        bench_noise.run()
+        + bench_trees.run()
+        + bench_branches.run()
+        + bench_flip.run()
+        + bench_outputs.run()
+    )
     width = max(len(r["benchmark"]) for r in rows)
     for r in rows:
         print(

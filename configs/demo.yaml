@@ -49,3 +49,11 @@ branches:
 
 output:
   dir: out/demo
+  # cache/ (npz per frame), gltf/stand.glb (the animated, skinned tree) and
+  # usd/stand.usdc (branch curves and tips) are written by default; the EXR slices of
+  # the wind are written for the planes named here (`treewind slices out/demo` renders
+  # them as PNGs).
+  exr:
+    every: 12               # frames
+    slices:
+      xz_center: {axis: y, at: 0.0}  # the vertical plane along the wind through the tree

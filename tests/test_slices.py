@@ -111,3 +111,40 @@ def test_slices_command_renders_pngs(tmp_path):
     assert (out / "exr_png" / pngs[0]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     missing = CliRunner().invoke(cli, ["slices", str(tmp_path / "nothing")])
     assert missing.exit_code == 2 and "no EXR slices" in missing.output
+
+
+def test_a_failing_writer_stops_the_run_and_resume_completes_every_output(tmp_path, monkeypatch):
+    """Issue 7, §4: a writer failing (here the disk filling up at frame 4's slices) stops
+    the run with the file named, keeps every completed frame of every output, and
+    --resume finishes them all, as an uninterrupted run would have."""
+    import errno
+    import json
+
+    from treewind import simulation
+    from treewind.io.cache import open_run
+
+    out = tmp_path / "run"
+    config = parse_config(CONFIG.format(frames=6, out=out, half="false"))
+    real = simulation.write_slice
+
+    def full_disk(path, *args, **kwargs):
+        if path.name.endswith(".0004.exr"):
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        return real(path, *args, **kwargs)
+
+    monkeypatch.setattr(simulation, "write_slice", full_disk)
+    with pytest.raises(OSError):
+        Simulation(config, out).run()
+    info = json.loads((out / "run.json").read_text())
+    assert info["status"] == "failed" and "No space left" in info["message"]
+    assert sorted(p.name for p in (out / "exr").glob("*.exr")) == [
+        "canopy.0002.exr",
+        "xz_center.0002.exr",
+    ]
+    assert not list(out.rglob(".*partial*"))  # no half-written file left behind
+    monkeypatch.setattr(simulation, "write_slice", real)
+    Simulation(config, out).run(resume=True)
+    names = sorted(p.name for p in (out / "exr").glob("*.exr"))
+    assert names == [f"{n}.{f:04d}.exr" for n in ("canopy", "xz_center") for f in (2, 4, 6)]
+    assert len(open_run(out)) == 6 and (out / "gltf" / "stand.glb").is_file()
+    assert (out / "usd" / "stand.usdc").is_file()

@@ -277,6 +277,13 @@ def simulate(config_file, out_dir, frames, resume, overwrite, dry_run):
         )
     if resume and not existing:
         raise InputError(f"{out}: no run to resume (no run.json); run without --resume.")
+    o = config.output
+    if not o.cache.enabled and (o.gltf.enabled or o.usd.enabled):
+        click.echo(
+            "note: output.gltf and output.usd are made from the cache; with"
+            " output.cache.enabled: false they are not written.",
+            err=True,
+        )
     started = time.perf_counter()
     sim = Simulation(config, out)
     click.echo(f"set up in {time.perf_counter() - started:.1f} s", err=True)
@@ -292,7 +299,8 @@ def simulate(config_file, out_dir, frames, resume, overwrite, dry_run):
         click.echo(f"plan for {config_file} -> {out}\n{plan.describe()}")
         return
     if overwrite and existing:
-        shutil.rmtree(out / "cache", ignore_errors=True)
+        for folder in ("cache", "exr", "exr_png", "gltf", "usd"):
+            shutil.rmtree(out / folder, ignore_errors=True)
         for name in ("run.json", "config.resolved.yaml"):
             (out / name).unlink(missing_ok=True)
     first = 1
@@ -334,6 +342,17 @@ def simulate(config_file, out_dir, frames, resume, overwrite, dry_run):
         f"at the last frame {excursion:.3f} m)",
         err=True,
     )
+    made = [
+        f"{p.relative_to(out)} ({p.stat().st_size / 2**20:.1f} MB)"
+        for folder in ("gltf", "usd")
+        for p in sorted((out / folder).glob("*"))
+        if p.is_file() and not p.name.startswith(".")
+    ]
+    slices = sorted((out / "exr").glob("*.exr")) if (out / "exr").is_dir() else []
+    if slices:
+        made.append(f"exr/ ({len(slices)} slices; 'treewind slices {out}' previews them)")
+    if made:
+        click.echo("also wrote " + ", ".join(made), err=True)
 
 
 # --- treewind tree ------------------------------------------------------------------

@@ -516,6 +516,11 @@ class GltfOutput(StrictModel):
     quantize: bool = Field(False, description="Store rotations as normalised int16.")
 
 
+class UsdOutput(StrictModel):
+    enabled: bool = Field(True, description="Write usd/stand.usdc at the end of the run.")
+    every: int = Field(1, ge=1, description="Keep every N-th cached frame (and the last).")
+
+
 class SliceConfig(StrictModel):
     axis: Literal["x", "y", "z"] = Field(description="Normal of the plane.")
     at: float = Field(description="Position of the plane along its axis in m.")
@@ -546,6 +551,7 @@ class OutputConfig(StrictModel):
     cache: CacheOutput = Field(default_factory=CacheOutput)
     gltf: GltfOutput = Field(default_factory=GltfOutput)
     exr: ExrOutput = Field(default_factory=ExrOutput)
+    usd: UsdOutput = Field(default_factory=UsdOutput)
 
 
 # --- the whole file -----------------------------------------------------------------

@@ -444,12 +444,22 @@ class Simulation:
             )
             raise
         complete = written >= self.config.time.frame_count
-        if complete:
-            t0 = time.perf_counter()
-            self._write_gltf()
-            self.stage_time["output"] += time.perf_counter() - t0
+        # the animation of every frame so far (a resumed or longer run writes it again)
+        t0 = time.perf_counter()
+        self._write_gltf()
+        self._write_usd()
+        self.stage_time["output"] += time.perf_counter() - t0
         self._write_info("complete" if complete else "partial", written, started)
         return written
+
+    def _write_usd(self) -> Path | None:
+        """usd/stand.usdc of the finished run, from its cache (`treewind.io.usd`)."""
+        from treewind.io.usd import write_usd
+
+        u = self.config.output.usd
+        if not (u.enabled and self.config.output.cache.enabled):
+            return None
+        return write_usd(self.out_dir / "usd" / "stand.usdc", cache.open_run(self.out_dir), u.every)
 
     def _write_gltf(self) -> list[Path]:
         """The animated glTF of the finished run, from its cache (`treewind.io.gltf_anim`):
@@ -533,7 +543,7 @@ class Simulation:
 
     def _remove_leftovers(self) -> None:
         """Temporary files of a run that was killed outright (no clean-up possible)."""
-        for folder in [self.out_dir] + [self.out_dir / f for f in ("cache", "exr", "gltf")]:
+        for folder in [self.out_dir] + [self.out_dir / f for f in ("cache", "exr", "gltf", "usd")]:
             if folder.is_dir():
                 for path in folder.glob(".*.partial*"):
                     path.unlink(missing_ok=True)
