@@ -110,7 +110,10 @@ def test_joint_rotations_equal_the_caches(animated, frame):
 def _skin_positions(gltf, skin_index, mesh_node, frame_index):
     """The file's own answer: positions of the skinned wood at one key, y-up (V, 3)."""
     skin = gltf.skins[skin_index]
-    rotations = _file_rotations(gltf, skin.joints, frame_index)
+    if frame_index is None:  # the nodes' own (static) rotations
+        rotations = np.array([gltf.nodes[n].rotation for n in skin.joints], dtype=np.float64)
+    else:
+        rotations = _file_rotations(gltf, skin.joints, frame_index)
     local = {}
     for j, node in enumerate(skin.joints):
         n = gltf.nodes[node]
@@ -178,3 +181,24 @@ def test_quantised_rotations_per_tree_and_merged_joints(tmp_path):
         assert 1 <= len(skin.joints) <= 20
         output = gltf.accessors[gltf.animations[0].samplers[0].output]
         assert output.componentType == pygltflib.SHORT and output.normalized
+
+
+def test_the_demo_runs_glb_passes_the_validator(tmp_path):
+    """The file `make demo` writes (configs/demo.yaml, its first second here)."""
+    from pathlib import Path
+
+    from treewind.config import load_config
+
+    config = load_config(Path(__file__).resolve().parents[1] / "configs" / "demo.yaml")
+    out = tmp_path / "demo"
+    Simulation(config, out).run(frames=24)
+    report = assert_valid(out / "gltf" / "stand.glb")
+    assert report["info"]["animationCount"] == 1
+
+
+def test_without_the_animation_the_nodes_hold_the_rest_pose(animated):
+    out, gltf = animated
+    model = tree_from_topology(open_run(out).topology, 0)
+    want = z_up_to_y_up(tube_mesh(model, _rest(model), sides=6)[0].astype(np.float64))
+    mesh_node = next(i for i, n in enumerate(gltf.nodes) if n.skin == 0)
+    np.testing.assert_allclose(_skin_positions(gltf, 0, mesh_node, None), want, atol=1e-4)

@@ -58,3 +58,16 @@ def test_points_equal_the_cache(usd_run, frame):
     assert np.array_equal(
         np.array(tips.GetPointsAttr().Get(Usd.TimeCode(frame))), arrays["tip_position"]
     )
+
+
+def test_frame_range_and_every(tmp_path):
+    from pxr import Usd, UsdGeom
+
+    out = run(tmp_path, gltf="{enabled: false}")
+    from treewind.io.usd import write_usd
+
+    path = write_usd(tmp_path / "part.usdc", open_run(out), every=3, first=2, last=9)
+    stage = Usd.Stage.Open(str(path))
+    curves = UsdGeom.BasisCurves(stage.GetPrimAtPath("/stand/tree000"))
+    assert curves.GetPointsAttr().GetTimeSamples() == [2.0, 5.0, 8.0, 9.0]
+    assert (stage.GetStartTimeCode(), stage.GetEndTimeCode()) == (2.0, 9.0)

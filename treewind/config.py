@@ -519,6 +519,8 @@ class GltfOutput(StrictModel):
 class UsdOutput(StrictModel):
     enabled: bool = Field(True, description="Write usd/stand.usdc at the end of the run.")
     every: int = Field(1, ge=1, description="Keep every N-th cached frame (and the last).")
+    first: int | None = Field(None, ge=1, description="First frame to keep (default: 1).")
+    last: int | None = Field(None, ge=1, description="Last frame to keep (default: the end).")
 
 
 class SliceConfig(StrictModel):

@@ -459,7 +459,13 @@ class Simulation:
         u = self.config.output.usd
         if not (u.enabled and self.config.output.cache.enabled):
             return None
-        return write_usd(self.out_dir / "usd" / "stand.usdc", cache.open_run(self.out_dir), u.every)
+        return write_usd(
+            self.out_dir / "usd" / "stand.usdc",
+            cache.open_run(self.out_dir),
+            u.every,
+            u.first,
+            u.last,
+        )
 
     def _write_gltf(self) -> list[Path]:
         """The animated glTF of the finished run, from its cache (`treewind.io.gltf_anim`):

@@ -215,9 +215,15 @@ def write_animated_glb(
                 )
             )
         # rest rotations on the nodes (what a viewer shows without the animation)
-        rest_local = _to_y_up_quat(local[0])
+        rest_q = pose.rotation[kept].copy()
+        rest_q[has] = quat.multiply(
+            quat.conjugate(pose.rotation[kept[kept_parent[has]]]), rest_q[has]
+        )
+        rest_local = _to_y_up_quat(rest_q)
+        rest_local /= np.linalg.norm(rest_local, axis=1, keepdims=True)
+        rest_local = np.clip(rest_local, -1.0, 1.0).astype(np.float32)  # spec: in [-1, 1]
         for j in range(len(kept)):
-            glb.gltf.nodes[node0 + j].rotation = rest_local[j].tolist()
+            glb.gltf.nodes[node0 + j].rotation = [float(v) for v in rest_local[j]]
         # --- the skin: inverse bind matrices of the rest pose, in y-up axes ---
         convert = np.zeros((4, 4))
         convert[0, 0], convert[1, 2], convert[2, 1], convert[3, 3] = 1.0, 1.0, -1.0, 1.0

@@ -11,7 +11,8 @@ Built with usd-core (`pxr`) from a run's cache, once the run has finished.
 Stage metadata: upAxis Z, metersPerUnit 1, timeCodesPerSecond = framesPerSecond = fps,
 start and end time codes the first and last frames written; time code = frame number.
 A chain is a run of segments each continuing its parent as its only child, so a tree's
-curves follow its stems and twigs. `every` keeps every N-th cached frame (and the last).
+curves follow its stems and twigs. `first`/`last` choose a frame range and `every` keeps
+every N-th cached frame of it (and its last).
 
 usdc stores float arrays uncompressed: about 12 bytes per curve point and tip per
 frame (the size is printed by `make bench`).
@@ -47,15 +48,26 @@ def branch_chains(parent: np.ndarray) -> list[np.ndarray]:
     return chains
 
 
-def write_usd(path: str | os.PathLike, run: Run, every: int = 1) -> Path:
-    """Write `run`'s cached frames (every N-th and the last) as a USD crate file."""
+def write_usd(
+    path: str | os.PathLike,
+    run: Run,
+    every: int = 1,
+    first: int | None = None,
+    last: int | None = None,
+) -> Path:
+    """Write `run`'s cached frames in [first, last] (every N-th from the first, and the
+    last) as a USD crate file."""
     from pxr import Usd, UsdGeom, Vt
 
     topology = run.topology
-    frames = list(run.frame_numbers)
+    frames = [
+        f
+        for f in run.frame_numbers
+        if (first is None or f >= first) and (last is None or f <= last)
+    ]
     if not frames:
-        raise ValueError(f"{run.dir}: no cached frames for the USD cache")
-    frames = sorted(set(frames[every - 1 :: every]) | {frames[-1]})
+        raise ValueError(f"{run.dir}: no cached frames in the range for the USD cache")
+    frames = sorted(set(frames[::every]) | {frames[-1]})
     fps = float(topology["fps"])
     stage = Usd.Stage.CreateInMemory()
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
