@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import click
+import numpy as np
 
 from treewind import __version__
 from treewind.errors import TreewindInputError
@@ -53,6 +54,7 @@ def cli():
       treewind simulate configs/demo.yaml   run a config: npz cache per frame,
                                          EXR wind slices
       treewind slices out/run           quick-look PNGs of a run's EXR slices
+      treewind analyze out/run          tortuosity, sheltering, loads, plots
       treewind tree quaking_aspen --stats -o aspen.glb   build and inspect one tree
       treewind noise -o texture.exr     the spectral noise velocity texture
       treewind config check run.yaml    validate a run config, print it resolved
@@ -356,6 +358,71 @@ def simulate(config_file, out_dir, frames, resume, overwrite, dry_run):
 
 
 # --- treewind tree ------------------------------------------------------------------
+
+
+@cli.command()
+@click.argument("sources", metavar="SOURCE...", nargs=-1, required=True)
+@click.option("-o", "--out", "out_dir", type=click.Path(file_okay=False), default=None,
+              help="Folder for stats and plots (default: SOURCE/analysis for one run,"
+              " ./analysis otherwise).")  # fmt: skip
+@click.option("--start", type=float, help="Start of the window in s (default: skip 100"
+              " frames or half the run, whichever is shorter).")  # fmt: skip
+@click.option("--end", type=float, help="End of the window in s (default: the end).")
+@click.option("--select", default="tips", show_default=True,
+              help="Segments whose tips are tracked: tips, all or order:N.")  # fmt: skip
+@click.option("--tree", "trees", type=int, multiple=True, help="Only this tree (repeatable).")
+@click.option("--units", default="m", show_default=True, type=click.Choice(["m", "cm", "mm"]),
+              help="Units of the positions in CSV tracks.")  # fmt: skip
+@reports_input_errors
+def analyze(sources, out_dir, start, end, select, trees, units):
+    """Tortuosity of motion paths, sheltering and wind loads, with plots.
+
+    Each SOURCE is a run folder written by 'treewind simulate', a CSV of recorded
+    tracks (columns track, t, x, y, z) or a C3D motion-capture file. Writes stats.json,
+    stats.csv and PNG plots (motion paths, metric histograms, tip-motion spectrum, base
+    moments); with two or more sources also compare.csv, each against the first, with
+    the difference of medians and its bootstrap 95% interval.
+
+    \b
+      treewind analyze out/demo
+      treewind analyze out/with_tke out/without_tke -o out/compare
+      treewind analyze out/demo mocap.c3d --start 2
+    """
+    from treewind.analysis.report import analyze as run_analysis
+
+    if out_dir is None:
+        first = Path(sources[0])
+        out_dir = first / "analysis" if len(sources) == 1 and first.is_dir() else Path("analysis")
+    report = run_analysis(list(sources), out_dir, start, end, select, list(trees) or None, units)
+    for label, entry in report.items():
+        if label == "comparisons":
+            continue
+        m = entry["metrics"]["all"]
+        line = (
+            f"{label}: {entry['paths']} paths,"
+            f" {entry['window_s'][0]:.2f}-{entry['window_s'][1]:.2f} s;"
+            f" straightness {m['straightness']['median']:.3f},"
+            f" tortuosity {m['tortuosity']['median']:.2f},"
+            f" fractal dimension {m['fractal_dimension']['median']:.3f},"
+            f" E-max a {m['emax_a']['median']:.3f}"
+        )
+        if "stand" in entry:
+            st = entry["stand"]
+            line += (
+                "; crown sheltering (leeward/windward tip motion)"
+                f" {st['crown_sheltering_median']:.2f}"
+            )
+            if np.isfinite(st["sheltering_index"]):
+                line += f", stand sheltering index {st['sheltering_index']:.2f}"
+        click.echo(line)
+    for name, rows in report.get("comparisons", {}).items():
+        click.echo(f"{name}:")
+        for r in rows:
+            click.echo(
+                f"  {r['metric']:<27} {r['a']:10.4g} {r['b']:10.4g}  diff {r['difference']:+.4g}"
+                f"  [{r['ci_low']:+.4g}, {r['ci_high']:+.4g}]"
+            )
+    click.echo(f"wrote stats.json, stats.csv and plots to {out_dir}")
 
 
 @cli.command()

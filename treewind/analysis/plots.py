@@ -111,3 +111,102 @@ def plot_slice(channels: dict, attributes: dict, path: str | os.PathLike) -> Pat
         fig.savefig(tmp, format="png")
     plt.close(fig)
     return Path(path)
+
+
+def plot_paths(tracks, lengths: np.ndarray, path: str | os.PathLike) -> Path:
+    """Motion paths coloured by path length, from the side (along the wind against z)
+    and from above (the thesis's Fig. 4.2 style: all paths as one LineCollection each,
+    rasterised so that thousands of paths stay a light file)."""
+    from matplotlib.collections import LineCollection
+
+    plt = _pyplot()
+    wind = np.asarray(tracks.wind, dtype=np.float64)
+    across = np.array([-wind[1], wind[0], 0.0])
+    p = tracks.position  # (T, k, 3)
+    views = (
+        ("seen from the side", p @ wind, p[..., 2], "along the wind (m)", "z (m)"),
+        ("seen from above", p @ wind, p @ across, "along the wind (m)", "across the wind (m)"),
+    )
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.2), dpi=120)
+    norm = plt.Normalize(float(np.nanmin(lengths)), float(np.nanmax(lengths)) + 1e-12)
+    for ax, (title, h, v, xlabel, ylabel) in zip(axes, views, strict=True):
+        segments = np.stack([h.T, v.T], axis=-1)  # (k, T, 2)
+        lines = LineCollection(segments, cmap="plasma", norm=norm, linewidths=0.6)
+        lines.set_array(lengths)
+        lines.set_rasterized(True)
+        ax.add_collection(lines)
+        ax.autoscale()
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_title(title)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+    fig.colorbar(lines, ax=axes, label="path length (m)", shrink=0.85)
+    fig.suptitle(f"{Path(tracks.source).name}: {tracks.count} paths over {np.ptp(tracks.t):.1f} s")
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_metric_histograms(values: dict[str, dict], metrics, path: str | os.PathLike) -> Path:
+    """Histograms of each metric over the paths, one colour per source."""
+    plt = _pyplot()
+    cols = 4
+    rows = int(np.ceil(len(metrics) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 2.6 * rows), dpi=110)
+    for ax, metric in zip(axes.ravel(), metrics, strict=False):
+        data = [v[metric][np.isfinite(v[metric])] for v in values.values()]
+        finite = np.concatenate([d for d in data if d.size]) if any(d.size for d in data) else []
+        if len(finite):
+            bins = np.histogram_bin_edges(finite, bins=25)
+            for name, d in zip(values, data, strict=True):
+                ax.hist(d, bins=bins, alpha=0.55, label=Path(name).name)
+        ax.set_title(metric, fontsize=9)
+    for ax in axes.ravel()[len(metrics) :]:
+        ax.axis("off")
+    axes.ravel()[0].legend(fontsize=7)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_tip_spectrum(sources: dict, path: str | os.PathLike) -> Path:
+    """Power spectral density of tip displacement (Welch, mean over the paths and the
+    three axes), one line per source, log-log."""
+    from scipy.signal import welch
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=120)
+    for name, tracks in sources.items():
+        fs = 1.0 / float(np.median(np.diff(tracks.t)))
+        x = tracks.position - tracks.position.mean(axis=0)
+        f, pxx = welch(x, fs=fs, axis=0, nperseg=min(len(tracks.t), 128), detrend="linear")
+        ax.loglog(f[1:], pxx[1:].mean(axis=(1, 2)), label=Path(name).name)
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("tip displacement PSD (m²/Hz)")
+    ax.legend(fontsize=8)
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_base_moments(t: np.ndarray, moment: np.ndarray, path: str | os.PathLike) -> Path:
+    """Base bending moment |M| (N m) against time, one line per tree; moment (T, trees)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7.5, 4.2), dpi=120)
+    for tree in range(moment.shape[1]):
+        ax.plot(t, moment[:, tree], lw=0.8, label=f"tree {tree}" if moment.shape[1] <= 10 else None)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("base bending moment (N m)")
+    if moment.shape[1] <= 10:
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+    return Path(path)

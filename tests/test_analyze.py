@@ -1,0 +1,176 @@
+"""`treewind analyze` (issue 8): path metrics against their known values, tracks from CSV
+and C3D, loads and sheltering of a run, the comparison of two runs, and clear errors."""
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from treewind.analysis.paths import (
+    fractal_dimension,
+    path_metrics,
+    resample,
+    straightness,
+    summarise,
+)
+from treewind.cli import cli
+
+RNG = np.random.default_rng(0)
+
+
+def test_a_straight_line_has_straightness_1_and_dimension_1():
+    s = np.linspace(0.0, 3.0, 301)
+    line = np.column_stack([0.2 * s, s, 0.5 * s])
+    assert straightness(line) == pytest.approx(1.0, abs=1e-12)
+    assert fractal_dimension(line, np.geomspace(0.05, 0.5, 6)) == pytest.approx(1.0, abs=1e-6)
+
+
+def test_a_semicircle_has_straightness_2_over_pi():
+    """Chord 2R over length pi R; tortuosity pi/2 (to the polygon's chord error)."""
+    a = np.linspace(0.0, np.pi, 2001)
+    arc = np.column_stack([np.zeros_like(a), 2.0 * np.cos(a), 2.0 * np.sin(a)])
+    assert straightness(arc) == pytest.approx(2.0 / np.pi, rel=1e-6)
+    t = np.arange(len(a)) / 24.0
+    m = path_metrics(arc, t, wind=(1.0, 0.0, 0.0))
+    assert m["tortuosity"] == pytest.approx(np.pi / 2.0, rel=1e-6)
+    # constant curvature: every turning angle equals the step's arc angle
+    assert m["emax_a"] > 1e3
+
+
+def test_resampling_keeps_a_straight_path():
+    line = np.column_stack([np.zeros(7), np.linspace(0, 1, 7) ** 2, np.zeros(7)])
+    even = resample(line, 0.1)
+    np.testing.assert_allclose(even[:, 1], np.arange(len(even)) * 0.1, atol=1e-12)
+    np.testing.assert_allclose(even[:, [0, 2]], 0.0)
+    assert straightness(even) == pytest.approx(1.0)
+
+
+def test_correlated_random_walk_emax_a_is_c_over_1_minus_c():
+    """Cheung et al. 2007: for a correlated random walk with mean turning cosine c,
+    E-max a = c / (1 - c). c = 0.8 -> 4. 20,000 unit steps in the plane normal to the
+    wind: the sampling error of the mean cosine (~0.002) moves E-max a by ~5%, so 8%."""
+    c = 0.8
+    heading = np.cumsum(RNG.normal(0.0, np.sqrt(-2.0 * np.log(c)), 20000))
+    planar = np.vstack(
+        [[0.0, 0.0], np.cumsum(np.column_stack([np.cos(heading), np.sin(heading)]), 0)]
+    )
+    path = np.column_stack([np.zeros(len(planar)), planar])
+    m = path_metrics(path, np.arange(len(path)) / 24.0, wind=(1.0, 0.0, 0.0), step=1.0)
+    assert m["emax_a"] == pytest.approx(c / (1 - c), rel=0.08)
+    # Benhamou 2004 eq. 8 with b = 0 at unit steps: S = 2 / sqrt((1 + c) / (1 - c)) = 2/3
+    assert m["sinuosity_corrected"] == pytest.approx(2.0 / 3.0, rel=0.05)
+
+
+def test_a_brownian_planar_path_has_dimension_near_2():
+    """Divider sizes 4-32 steps: the divider method's finite-walk bias keeps the estimate
+    a little under 2 (1.88 here); 0.15 allows for it."""
+    planar = np.vstack([[0.0, 0.0], np.cumsum(RNG.normal(size=(20000, 2)), axis=0)])
+    path = np.column_stack([np.zeros(len(planar)), planar])
+    q = np.median(np.linalg.norm(np.diff(path, axis=0), axis=1))
+    assert fractal_dimension(path, q * np.geomspace(4, 32, 6)) == pytest.approx(2.0, abs=0.15)
+
+
+def test_summary_interval_brackets_the_median():
+    s = summarise(RNG.normal(size=500))
+    assert s["ci_low"] < s["median"] < s["ci_high"] and s["q1"] < s["median"] < s["q3"]
+    assert summarise(np.array([np.nan]))["n"] == 0
+
+
+# --- runs and commands -------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def two_runs(tmp_path_factory):
+    """The two-tree run of test_gltf_anim with and without synthesised turbulence."""
+    from test_gltf_anim import CONFIG
+
+    from treewind.config import parse_config
+    from treewind.simulation import Simulation
+
+    base = tmp_path_factory.mktemp("analyze")
+    out = {}
+    for name, extra in (("with", ""), ("without", "\nturbulence: {{enabled: false}}")):
+        text = (CONFIG + extra).replace("frames: 10", "frames: 48")
+        out[name] = base / name
+        config = parse_config(text.format(out=out[name], gltf="{enabled: false}"))
+        Simulation(config, out[name]).run()
+    return out
+
+
+def test_analyze_one_run_writes_stats_and_plots(two_runs, tmp_path):
+    result = CliRunner().invoke(cli, ["analyze", str(two_runs["with"]), "-o", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    names = {p.name for p in tmp_path.iterdir()}
+    assert {"stats.json", "stats.csv", "with_paths.png", "with_base_moment.png"} <= names
+    assert {"metrics_histograms.png", "tip_spectrum.png"} <= names
+    stats = json.loads((tmp_path / "stats.json").read_text())["with"]
+    assert stats["window_s"][0] == pytest.approx(1.0)  # half the 48 frames skipped
+    trees = stats["trees"]
+    assert len(trees) == 2
+    for row in trees:
+        assert row["base_moment_peak_Nm"] >= row["base_moment_mean_Nm"] > 0
+        assert row["gust_factor"] >= 1.0
+    assert 0 < stats["metrics"]["all"]["straightness"]["median"] <= 1
+    lines = (tmp_path / "stats.csv").read_text().splitlines()
+    assert len(lines) == 1 + 3  # header, all, two trees
+
+
+def test_analyze_compares_two_runs(two_runs, tmp_path):
+    result = CliRunner().invoke(
+        cli, ["analyze", str(two_runs["without"]), str(two_runs["with"]), "-o", str(tmp_path)]
+    )
+    assert result.exit_code == 0, result.output
+    assert "with - without" in result.output
+    rows = (tmp_path / "compare.csv").read_text().splitlines()
+    assert rows[0].startswith("comparison,metric,a,b,difference")
+    assert len(rows) == 1 + 11
+
+
+def test_tracks_from_csv_and_c3d(tmp_path):
+    t = np.arange(40) / 24.0
+    lines = ["track,t,x,y,z"]
+    for k in range(3):
+        for ti in t:
+            lines.append(f"tip{k},{ti},{100 * ti},{10 * np.sin(7 * ti + k)},{50 + k}")
+    (tmp_path / "tracks.csv").write_text("\n".join(lines))
+    result = CliRunner().invoke(
+        cli, ["analyze", str(tmp_path / "tracks.csv"), "--units", "cm", "-o", str(tmp_path / "a")]
+    )
+    assert result.exit_code == 0, result.output
+    assert "tracks.csv: 3 paths" in result.output
+    c3d = pytest.importorskip("c3d")
+    writer = c3d.Writer(point_rate=24.0)
+    for i in range(30):
+        points = np.zeros((2, 5), dtype=np.float32)
+        points[:, 0] = [10.0 * i, 5.0 * i]
+        points[:, 1] = [3.0 * np.sin(i), 0.0]
+        points[:, 2] = [1000.0, 900.0]
+        writer.add_frames([(points, np.zeros((0, 0), dtype=np.float32))])
+    writer.set_point_labels(["tipA", "tipB"])
+    with (tmp_path / "mocap.c3d").open("wb") as f:
+        writer.write(f)
+    result = CliRunner().invoke(
+        cli, ["analyze", str(tmp_path / "mocap.c3d"), "-o", str(tmp_path / "b")]
+    )
+    assert result.exit_code == 0, result.output
+    assert "mocap.c3d: 2 paths" in result.output
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["analyze", "{tmp}"], "not a treewind run"),
+        (["analyze", "{tmp}/missing.csv"], "no such"),
+        (["analyze", "{tmp}/bad.c3d"], "not a readable C3D"),
+        (["analyze", "{run}", "--start", "50"], "the window"),
+        (["analyze", "{run}", "--select", "twigs"], "allowed values are tips"),
+    ],
+)
+def test_bad_input_gets_a_clear_error(two_runs, tmp_path, args, fragment):
+    (tmp_path / "bad.c3d").write_bytes(b"not a c3d file at all")
+    args = [a.format(tmp=tmp_path, run=two_runs["with"]) for a in args]
+    result = CliRunner().invoke(cli, args + ["-o", str(tmp_path / "out")])
+    assert result.exit_code == 2, result.output
+    assert fragment in result.output
+    assert "Traceback" not in result.output
