@@ -34,9 +34,11 @@ demo: install
 	    --mean-wind 1 --kappa 1 --seed 0 \
 	    -o out/demo/noise.exr -o out/demo/noise.png --spectrum-plot out/demo/spectrum.png
 	$(BIN)/treewind slices out/demo
+	$(BIN)/treewind analyze out/demo
 	@echo "demo outputs in out/demo: cache/ (npz per frame), gltf/stand.glb (animated),"
 	@echo "  usd/stand.usdc, exr/ (wind slices) and exr_png/ (their previews),"
-	@echo "  quaking_aspen.glb (the tree at rest), noise.exr/.png and spectrum.png"
+	@echo "  analysis/ (stats.json, stats.csv, plots), quaking_aspen.glb (the tree at rest),"
+	@echo "  noise.exr/.png and spectrum.png"
 
 test: install
 	$(BIN)/python -m pytest

@@ -138,7 +138,7 @@ def test_tracks_from_csv_and_c3d(tmp_path):
         cli, ["analyze", str(tmp_path / "tracks.csv"), "--units", "cm", "-o", str(tmp_path / "a")]
     )
     assert result.exit_code == 0, result.output
-    assert "tracks.csv: 3 paths" in result.output
+    assert "tracks.csv: 3 paths (3 moving" in result.output
     c3d = pytest.importorskip("c3d")
     writer = c3d.Writer(point_rate=24.0)
     for i in range(30):
@@ -154,7 +154,7 @@ def test_tracks_from_csv_and_c3d(tmp_path):
         cli, ["analyze", str(tmp_path / "mocap.c3d"), "-o", str(tmp_path / "b")]
     )
     assert result.exit_code == 0, result.output
-    assert "mocap.c3d: 2 paths" in result.output
+    assert "mocap.c3d: 2 paths (2 moving" in result.output
 
 
 @pytest.mark.parametrize(

@@ -399,7 +399,7 @@ def analyze(sources, out_dir, start, end, select, trees, units):
             continue
         m = entry["metrics"]["all"]
         line = (
-            f"{label}: {entry['paths']} paths,"
+            f"{label}: {entry['paths']} paths ({m['straightness']['n']} moving more than 1 mm),"
             f" {entry['window_s'][0]:.2f}-{entry['window_s'][1]:.2f} s;"
             f" straightness {m['straightness']['median']:.3f},"
             f" tortuosity {m['tortuosity']['median']:.2f},"

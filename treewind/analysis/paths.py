@@ -124,13 +124,23 @@ def project(path: np.ndarray, wind: np.ndarray) -> np.ndarray:
     return np.column_stack([path @ u, path @ v])
 
 
+#: m: paths shorter than this get no shape metrics (NaN). Caches store float32
+#: positions (~1 um at 10 m), so a still tip's path is round-off, not motion.
+MIN_LENGTH = 1e-3
+
+
 def path_metrics(
-    path: np.ndarray, t: np.ndarray, wind=(1.0, 0.0, 0.0), step: float | None = None
+    path: np.ndarray,
+    t: np.ndarray,
+    wind=(1.0, 0.0, 0.0),
+    step: float | None = None,
+    min_length: float = MIN_LENGTH,
 ) -> dict[str, float]:
     """Every metric of the module docstring for one path (n, 3) m at times t (n,) s.
 
     step: the resampling step, m (default: the median raw step length, so the
-    resampled path has about as many points as the raw one).
+    resampled path has about as many points as the raw one). Paths shorter than
+    min_length (m) get only their length and chord.
     """
     raw_steps = np.linalg.norm(np.diff(path, axis=0), axis=1)
     length = float(raw_steps.sum())
@@ -143,6 +153,10 @@ def path_metrics(
     moving = raw_steps[raw_steps > 0]
     names = ("sinuosity", "sinuosity_corrected", "emax_a", "emax_b", "fractal_dimension")
     names += ("dc_mean", "dc_sd", "autocorrelation_wavelength")
+    if length < min_length:  # a still tip: its shape is the storage's round-off
+        out["straightness"] = out["tortuosity"] = float("nan")
+        out.update({k: float("nan") for k in names})
+        return out
     if moving.size < 4:
         out.update({k: float("nan") for k in names})
         return out
@@ -155,8 +169,10 @@ def path_metrics(
     angles = turning_angles(even)
     c = float(np.mean(np.cos(angles)))
     out["sinuosity"] = float(1.18 * np.std(angles) / np.sqrt(q))
-    out["sinuosity_corrected"] = float(2.0 / np.sqrt(q * ((1.0 + c) / (1.0 - c))))
-    out["emax_a"] = c / (1.0 - c) if c < 1.0 else float("inf")
+    # a path that never turns (c = 1) has no sinuosity and an unbounded E-max
+    straight = c >= 1.0 - 1e-15
+    out["sinuosity_corrected"] = 0.0 if straight else float(2.0 / np.sqrt(q * (1 + c) / (1 - c)))
+    out["emax_a"] = float("inf") if straight else c / (1.0 - c)
     out["emax_b"] = out["emax_a"] * q
     sizes = q * np.geomspace(1.0, 8.0, 6)
     out["fractal_dimension"] = fractal_dimension(path, sizes)
