@@ -114,6 +114,12 @@ def test_analyze_one_run_writes_stats_and_plots(two_runs, tmp_path):
     assert 0 < stats["metrics"]["all"]["straightness"]["median"] <= 1
     lines = (tmp_path / "stats.csv").read_text().splitlines()
     assert len(lines) == 1 + 3  # header, all, two trees
+    high = CliRunner().invoke(
+        cli, ["analyze", str(two_runs["with"]), "--select", "above:3", "-o", str(tmp_path / "h")]
+    )
+    assert high.exit_code == 0, high.output
+    high_paths = json.loads((tmp_path / "h" / "stats.json").read_text())["with"]["paths"]
+    assert 0 < high_paths < stats["paths"] * 20
 
 
 def test_analyze_compares_two_runs(two_runs, tmp_path):
@@ -127,6 +133,7 @@ def test_analyze_compares_two_runs(two_runs, tmp_path):
     assert len(rows) == 1 + 11
 
 
+@pytest.mark.filterwarnings("ignore:No analog data:UserWarning")  # the c3d writer's
 def test_tracks_from_csv_and_c3d(tmp_path):
     t = np.arange(40) / 24.0
     lines = ["track,t,x,y,z"]

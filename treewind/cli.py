@@ -369,7 +369,8 @@ def simulate(config_file, out_dir, frames, resume, overwrite, dry_run):
               " frames or half the run, whichever is shorter).")  # fmt: skip
 @click.option("--end", type=float, help="End of the window in s (default: the end).")
 @click.option("--select", default="tips", show_default=True,
-              help="Segments whose tips are tracked: tips, all or order:N.")  # fmt: skip
+              help="Segments whose tips are tracked: tips, all, order:N or above:H"
+              " (tip above H m at rest).")  # fmt: skip
 @click.option("--tree", "trees", type=int, multiple=True, help="Only this tree (repeatable).")
 @click.option("--units", default="m", show_default=True, type=click.Choice(["m", "cm", "mm"]),
               help="Units of the positions in CSV tracks.")  # fmt: skip

@@ -46,13 +46,21 @@ def run_wind_direction(run: Run) -> np.ndarray:
 
 
 def select_segments(run: Run, select: str, trees: list[int] | None) -> np.ndarray:
-    """Global segment indices: 'tips' (no children), 'order:N' (branch order N), or
-    'all'; restricted to `trees` when given."""
+    """Global segment indices: 'tips' (no children), 'order:N' (branch order N),
+    'above:H' (tip above H m at rest) or 'all'; restricted to `trees` when given."""
     topo = run.topology
     if select == "tips":
         chosen = topo["tip_segments"]
     elif select == "all":
         chosen = np.arange(len(topo["segment_parent"]))
+    elif select.startswith("above:"):
+        try:
+            height = float(select.split(":", 1)[1])
+        except ValueError:
+            raise TreewindInputError(
+                f"--select {select!r}: the height must be a number of metres, e.g. above:6"
+            ) from None
+        chosen = np.flatnonzero(topo["segment_rest_tip"][:, 2] > height)
     elif select.startswith("order:"):
         try:
             order = int(select.split(":", 1)[1])
@@ -63,7 +71,8 @@ def select_segments(run: Run, select: str, trees: list[int] | None) -> np.ndarra
         chosen = np.flatnonzero(topo["segment_order"] == order)
     else:
         raise TreewindInputError(
-            f"--select {select!r}: allowed values are tips, all and order:N (N the branch order)"
+            f"--select {select!r}: allowed values are tips, all, order:N (N the branch"
+            " order) and above:H (segments whose tip is above H m at rest)"
         )
     if trees is not None:
         count = len(topo["tree_first"]) - 1
