@@ -49,6 +49,12 @@ lint: install
 bench: install
 	$(BIN)/python benchmarks/run.py
 
+validate: install
+	$(BIN)/python validation/run.py
+
+validate-slow: install
+	$(BIN)/python validation/run.py --slow
+
 clean:
 	rm -rf $(VENV) out .pytest_cache .ruff_cache tools/node_modules
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +

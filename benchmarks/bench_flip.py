@@ -19,11 +19,11 @@ from tempfile import TemporaryDirectory
 ROOT = Path(__file__).resolve().parents[1]
 SIZES = (((32, 16, 16), 20), ((64, 32, 32), 10), ((128, 64, 64), 5))
 
-STAND_CONFIG = ROOT / "configs" / "flip_stand.yaml"
+STAND_CONFIG = ROOT / "configs" / "stand18.yaml"
 
 
 def _stand_config():
-    """configs/flip_stand.yaml, 2 s, no cache written."""
+    """configs/stand18.yaml, 2 s, no cache written."""
     import yaml
 
     from treewind.config import parse_config

@@ -27,7 +27,7 @@ FRAMES = 240
 
 
 def _stand_config(out: Path):
-    data = yaml.safe_load((ROOT / "configs" / "flip_stand.yaml").read_text())
+    data = yaml.safe_load((ROOT / "configs" / "stand18.yaml").read_text())
     data["wind"] = {"model": "prescribed", "event": [{"t": 0.0, "speed": 8.0}]}
     data["coupling"] = {"two_way": False}
     data["time"] = {"fps": 24, "frames": 12, "max_substeps": 16}

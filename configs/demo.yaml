@@ -1,59 +1,63 @@
-# treewind demo: one quaking aspen in a light, steady 3 m/s wind with synthesised
-# turbulence (the setting of the thesis's Fig. 4.3), driven by the prescribed wind:
-# the event speed times the log-law profile, plus the spectral noise scaled by a
-# constant tke, U = u + alpha sqrt(k) V [Selino 2011, §3.2].
-# `treewind config check configs/demo.yaml` prints every value, defaults included.
-# Units are SI throughout.
+# treewind demo (`make demo`): one quaking aspen in the coarse FLIP wind, two-way coupled through
+# its proxy spheres [Selino 2011, §3, §3.3]: the crown slows the air and the air's lost
+# momentum is the drag on the branches. Sub-grid gusts: U = u + alpha sqrt(k) V with k
+# from the tke budget [§3.1]: k-epsilon on the wind particles (the approaching wind
+# carries the surface layer's tke; the crown's shear adds more to its wake) and the
+# arboreal tke the segments hold. About 30 s on 2 cores:
+#   treewind simulate configs/demo.yaml -o out/demo
+# It writes every output: cache/, gltf/stand.glb, usd/stand.usdc and exr/ slices.
+# `treewind config check configs/flip_demo.yaml` prints every value. SI units.
 
-seed: 0                     # the one seed of the run; same config + seed = same output
+seed: 0
 
 time:
-  fps: 24                   # output frames per second
-  duration: 4.0             # s (or give `frames:` instead)
-  max_substeps: 8           # substeps per frame are chosen for the drag, up to this
+  fps: 24
+  duration: 3.0             # s
+  cfl: 1.0                  # particles move at most one cell per substep
+  max_substeps: 8
 
-domain:                     # the box of the FLIP wind (used by wind.model: flip)
-  size: [24.0, 12.0, 16.0]  # m: x downwind, y lateral, z up
-  cell: 0.5                 # m; 0.25-0.5 for one tree, about 1.6 for a stand
+domain:
+  size: [24.0, 12.0, 16.0]  # m: x downwind (inflow at x = 0), y lateral, z up
+  cell: 0.5                 # m: 0.25-0.5 for one tree
+  particles_per_cell: 8
+  lateral: periodic         # periodic | slip
 
 wind:
-  model: prescribed         # prescribed (one way, this release) | flip (coupled, later)
+  model: flip
   profile:
-    type: log               # log | power | uniform
-    roughness_length: 0.05  # m, z0: short grass
-    reference_height: 10.0  # m, where the event speeds below apply
-  event:                    # piecewise-linear mean speed at the reference height
-    - {t: 0.0, speed: 0.0}
-    - {t: 1.0, speed: 3.0}  # m/s: light wind, ramped up over a second
-  prescribed_tke: 0.3       # m^2/s^2: turbulent kinetic energy scaling the noise
+    type: log
+    roughness_length: 0.05  # m
+    reference_height: 10.0  # m
+  event:
+    - {t: 0.0, speed: 4.0}  # m/s at the reference height
+  restoring_time: 2.0       # s [Selino 2011, §3.4]
+  transfer: flip            # flip (FLIP/PIC blend) | apic (affine: less diffusion)
+  flip_ratio: 0.95          # of the FLIP/PIC blend
 
 turbulence:
-  alpha: 0.8165             # noise gain; sqrt(2/3) gives variance 2k/3 per axis
+  enabled: true             # false: no synthesised turbulence (thesis Fig. 4.3, left)
+  strain: grid              # grid (fast) | particles (the thesis's six-point sampling)
+  inflow: equilibrium       # tke of the approaching wind: equilibrium | floor
+  alpha: 0.8165             # sqrt(2/3): variance 2k/3 per axis
 
-noise:                      # the spectral texture V [Selino 2011, eq. 3.9, App. A]
-  size: 512
-  min_freq: 1.6             # Hz; the mean wind carries lower frequencies
-  max_freq: 7.0             # Hz; at most fps/2
-  kappa: 1.0                # m
-  mean_wind: 1.0            # m/s
+noise:
+  size: 256
+
+coupling:
+  two_way: true
+  proxy_radius_scale: 1.0   # sphere radius at least this x half a cell
+  permeability: 0.5         # 0.5: the physical drag; lower stops more air
 
 trees:
   - source: weberpenn
-    species: quaking_aspen  # a Weber & Penn 1995 preset (or `file:` an Arbaro XML)
+    species: quaking_aspen
     position: [6.0, 0.0, 0.0]
     seed: 1
 
-branches:
-  model: articulated        # articulated (Quigley et al. 2017) | independent (thesis)
-  damping_ratio: 0.1        # of each tree's first sway mode
-
 output:
   dir: out/demo
-  # cache/ (npz per frame), gltf/stand.glb (the animated, skinned tree) and
-  # usd/stand.usdc (branch curves and tips) are written by default; the EXR slices of
-  # the wind are written for the planes named here (`treewind slices out/demo` renders
-  # them as PNGs).
-  exr:
-    every: 12               # frames
+  exr:                      # slices of the wind: exr/<name>.NNNN.exr (u.x u.y u.z k eps)
+    every: 6                # frames
     slices:
-      xz_center: {axis: y, at: 0.0}  # the vertical plane along the wind through the tree
+      xz_center: {axis: y, at: 0.0}   # the vertical plane through the tree, along the wind
+      canopy: {axis: z, at: 8.0}      # a horizontal plane through the crown

@@ -165,6 +165,19 @@ def test_shipped_configs_validate(path):
     assert isinstance(load_config(path), TreewindConfig)
 
 
+@pytest.mark.parametrize("path", CONFIGS, ids=[p.name for p in CONFIGS])
+def test_shipped_configs_plan_without_warnings(path, tmp_path):
+    """Each shipped config sets up (trees built, inside the wind box) and plans with
+    enough substeps for its drag: `simulate --dry-run` succeeds without a warning."""
+    from click.testing import CliRunner
+
+    from treewind.cli import cli
+
+    result = CliRunner().invoke(cli, ["simulate", str(path), "-o", str(tmp_path), "--dry-run"])
+    assert result.exit_code == 0, result.output
+    assert "warning" not in result.output
+
+
 def test_schema_is_json_and_forbids_extra_keys():
     schema = json.loads(json.dumps(TreewindConfig.model_json_schema()))
     assert schema["additionalProperties"] is False

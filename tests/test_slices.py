@@ -148,3 +148,13 @@ def test_a_failing_writer_stops_the_run_and_resume_completes_every_output(tmp_pa
     assert names == [f"{n}.{f:04d}.exr" for n in ("canopy", "xz_center") for f in (2, 4, 6)]
     assert len(open_run(out)) == 6 and (out / "gltf" / "stand.glb").is_file()
     assert (out / "usd" / "stand.usdc").is_file()
+
+
+def test_a_tree_outside_the_wind_box_is_refused(tmp_path):
+    from treewind.errors import TreewindInputError
+
+    text = CONFIG.format(frames=2, out=tmp_path / "x", half="false").replace(
+        "position: [4, 0, 0]", "position: [30, 0, 0]"
+    )
+    with pytest.raises(TreewindInputError, match="outside the FLIP domain"):
+        Simulation(parse_config(text), tmp_path / "x")

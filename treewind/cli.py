@@ -440,8 +440,8 @@ def slices(run_dir, png, names, every):
     tke side by side with colour bars, axes in metres.
 
     \b
-      treewind slices out/flip_demo
-      treewind slices out/flip_demo --name canopy --every 4
+      treewind slices out/demo
+      treewind slices out/demo --name canopy --every 4
     """
     from treewind.analysis.plots import plot_slice
     from treewind.io.slices import read_slice

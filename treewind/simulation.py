@@ -42,6 +42,7 @@ from treewind.physics.noise import NoiseParameters, NoiseSampler, build_noise_te
 from treewind.physics.turbulence import ArborealTke, TkeParameters
 from treewind.physics.wind import Gusts, PrescribedWind, Profile
 from treewind.scene import build_stand
+from treewind.trees.measures import rest_pose
 from treewind.trees.proxy import build_proxies
 from treewind.units import AIR_DENSITY
 
@@ -217,6 +218,7 @@ class Simulation:
     def _setup_flip(self, config: TreewindConfig, seed: int) -> None:
         """The FLIP box and the proxy spheres of every tree."""
         d, w = config.domain, config.wind
+        self._check_trees_in_domain(config)
         params = FlipParameters(
             origin=tuple(d.origin),
             size=tuple(d.size),
@@ -253,6 +255,24 @@ class Simulation:
         phi = min(max(c.permeability, 1e-6), 1.0)
         # k = 1/2 C_d a (1 - phi) / phi, a = drag area / sphere volume (kernels/coupling.py)
         self.sphere_k = 0.5 * share / volume * (1.0 - phi) / phi
+
+    def _check_trees_in_domain(self, config: TreewindConfig) -> None:
+        """Every tree must stand inside the FLIP box, crown included: outside it there is
+        no air to push it (or to slow)."""
+        lower, upper = np.array(config.domain.origin), np.array(config.domain.upper)
+        for j, tree in enumerate(self.stand.trees):
+            base = self.stand.position[j]
+            top = float(base[2] + np.max(rest_pose(tree).tip[:, 2]))
+            inside = np.all(base[:2] >= lower[:2]) and np.all(base[:2] <= upper[:2])
+            if not inside or top > upper[2]:
+                where = "trees" if config.trees else "the stand's tree"
+                raise TreewindInputError(
+                    f"{where} {j} stands at ({base[0]:.1f}, {base[1]:.1f}) m with its crown"
+                    f" up to {top:.1f} m, outside the FLIP domain (x {lower[0]:g}..{upper[0]:g},"
+                    f" y {lower[1]:g}..{upper[1]:g}, z up to {upper[2]:g} m): the wind cannot"
+                    " reach it there. Move the tree (trees[].position, stand.origin) or"
+                    " enlarge domain.size / domain.origin."
+                )
 
     def _sphere_centres(self) -> np.ndarray:
         d = self.dynamics

@@ -1,10 +1,11 @@
-# treewind FLIP stand: 18 quaking aspens (3 rows of 6 across the wind, 8 m apart) in a
+# treewind stand18: 18 quaking aspens (3 rows of 6 across the wind, 8 m apart) in a
 # 12 -> 15 m/s wind on a 1.6 m FLIP grid, two-way coupled, with the tke budget: the
 # thesis's stand experiment (Selino 2011, Figs. 4.1 and 4.2). The front row slows the
 # air for the rows behind it, and the windward half of each crown shelters its leeward
 # half. About 1.4 s per frame on 2 cores (2.5 minutes for the 4 s):
-#   treewind simulate configs/flip_stand.yaml -o out/flip_stand
-# SI units; `treewind config check configs/flip_stand.yaml` prints every value.
+#   treewind simulate configs/stand18.yaml -o out/stand18
+#   treewind analyze out/stand18 --start 2     # sheltering across the stand
+# SI units; `treewind config check configs/stand18.yaml` prints every value.
 
 seed: 0
 
@@ -12,7 +13,7 @@ time:
   fps: 24
   duration: 4.0
   cfl: 1.0
-  max_substeps: 16          # the drag on the lightest twigs at 15 m/s needs ~16
+  max_substeps: 20          # the drag on the lightest twigs at 15 m/s needs ~19
 
 domain:
   size: [96.0, 48.0, 32.0]  # m: x downwind, y across (periodic), z up
@@ -43,8 +44,8 @@ stand:
   cols: 6
   spacing: [8.0, 8.0]
   jitter: 1.0
-  origin: [24.0, -20.0]
+  origin: [24.0, 0.0]        # centre of the first row
   tree: {source: weberpenn, species: quaking_aspen}
 
 output:
-  dir: out/flip_stand
+  dir: out/stand18

@@ -1,0 +1,51 @@
+# A shelterbelt: a row of young quaking aspens 2 m apart across the wind (periodic
+# sides make it endless), for the wake profile behind it against shelterbelt
+# measurements (Loeffler et al. 1992: minimum wind 29-71% of the open wind, 2-6 heights
+# downwind). The xz slice at crown mid-height shows the wake:
+#   treewind simulate configs/windbreak.yaml
+#   treewind slices out/windbreak
+# About 4 minutes on 2 cores. SI units.
+
+seed: 0
+
+time:
+  fps: 24
+  duration: 6.0
+  max_substeps: 16          # the drag on the lightest twigs needs ~14
+
+domain:
+  size: [80.0, 8.0, 24.0]   # m: 8 m across (4 trees, periodic), long for the wake
+  cell: 0.8
+  particles_per_cell: 8
+  lateral: periodic
+
+wind:
+  model: flip
+  profile: {type: log, roughness_length: 0.05, reference_height: 10.0}
+  event:
+    - {t: 0.0, speed: 6.0}
+  restoring_time: 6.0       # s: the wake recovers over ~15 tree heights
+
+turbulence:
+  enabled: true
+
+coupling:
+  two_way: true
+
+stand:
+  layout: grid
+  rows: 1
+  cols: 4
+  spacing: [2.0, 2.0]
+  origin: [12.0, 0.0]        # centre of the row
+  tree:
+    source: weberpenn
+    species: quaking_aspen
+    params: {Scale: 6, ScaleV: 0}
+
+output:
+  dir: out/windbreak
+  exr:
+    every: 24
+    slices:
+      xz_center: {axis: y, at: 0.0}

@@ -1,0 +1,287 @@
+"""`make validate`: run the validation cases and regenerate validation/report.md.
+
+Each case computes one of treewind's figures, compares it with its reference (a value or
+a band from the source named in the table) and draws a plot. The cases reuse the
+helpers of the test suite (tests/), so the report and the tests measure the same thing.
+
+    python validation/run.py            # the fast cases (about a minute)
+    python validation/run.py --slow     # and the slow ones (coupled runs, minutes)
+
+The report is written, never hand-edited: validation/report.md and validation/*.png.
+"""
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(ROOT / "tests"))
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, name: str) -> str:
+    from treewind.io.atomic import atomic_path
+
+    with atomic_path(HERE / name) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    _pyplot().close(fig)
+    return name
+
+
+def row(quantity, value, reference, source, passed, plot=None, fmt="{:.4g}"):
+    return {
+        "quantity": quantity,
+        "value": fmt.format(value) if isinstance(value, float | np.floating) else str(value),
+        "reference": reference,
+        "source": source,
+        "pass": bool(passed),
+        "plot": plot,
+    }
+
+
+# --- fast cases -----------------------------------------------------------------------
+
+
+def noise_spectrum():
+    from treewind.physics.noise import (
+        NoiseParameters,
+        band_variance,
+        build_noise_texture,
+        radial_spectral_density,
+        secant_slope,
+        synthesize_complex_field,
+    )
+
+    params = NoiseParameters(size=512, fps=24.0, min_freq=1.6, max_freq=7.0, seed=0)
+    tex = build_noise_texture(params)
+    edges = np.geomspace(params.min_freq, params.max_freq, 16)
+    density = np.zeros(len(edges) - 1)
+    for c in range(3):
+        raw = tex.velocity[:, :, c].astype(np.float64) * tex.raw_rms[c]
+        f, d = radial_spectral_density(raw, params.fps, edges)
+        density += d / 3.0
+    slope = np.polyfit(np.log(f), np.log(density), 1)[0]
+    expected = secant_slope(params)
+    variance = synthesize_complex_field(params).real.var(axis=(1, 2)).mean()
+    ratio = variance / band_variance(params)
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    ax.loglog(f, density, "o-", label="texture (radial 2D density)")
+    ax.loglog(f, density[0] * (f / f[0]) ** expected, "--", label=f"secant slope {expected:.3f}")
+    ax.set_xlabel("f (Hz)")
+    ax.set_ylabel("density")
+    ax.legend()
+    plot = _save(fig, "noise_spectrum.png")
+    return [
+        row("noise spectral slope, 1.6-7 Hz", slope, f"{expected:.3f} +- 0.05 (secant of P_v)",
+            "Selino 2011 eq. 3.9 (Simiu & Scanlan)", abs(slope - expected) <= 0.05, plot),
+        row("noise band variance / integral of P_v", ratio, "1 +- 0.10",
+            "Selino 2011 eq. 3.9", abs(ratio - 1) <= 0.10, plot),
+    ]  # fmt: skip
+
+
+def k_epsilon_decay():
+    from test_turbulence import N, step_many
+
+    k0, eps0 = 0.5, 0.05
+    t0 = N * k0 / eps0
+    dt = 0.05 * t0
+    path = step_many(k0, eps0, 0.0, dt, 2000)
+    t = dt * np.arange(len(path))
+    window = (t >= 10 * t0) & (t <= 100 * t0)
+    n = -np.polyfit(np.log1p(t[window] / t0), np.log(path[window, 0]), 1)[0]
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    ax.loglog(1 + t / t0, path[:, 0], label="treewind")
+    ax.loglog(1 + t / t0, k0 * (1 + t / t0) ** -N, "--", label="k0 (1 + t/t0)^-n")
+    ax.set_xlabel("1 + t / t0")
+    ax.set_ylabel("k (m²/s²)")
+    ax.legend()
+    plot = _save(fig, "k_epsilon_decay.png")
+    return [row("k-epsilon decay exponent n (10-100 t0)", n, "1.087 +- 0.01 (1/(C_eps2-1))",
+                "Selino 2011 eqs. 3.6-3.8; Pope 2000", abs(n - 1.087) <= 0.01, plot)]  # fmt: skip
+
+
+def cantilever():
+    from test_branch_dynamics import F1, dynamics, tip_history, zero_crossing_frequency
+
+    dyn = dynamics()
+    dyn.joint_velocity[:, 0] = 1e-4
+    h = 1 / 200
+    tip = tip_history(dyn, int(12 / F1 / h), h)
+    f1 = zero_crossing_frequency(tip[:, 1], h)
+    zeta = 0.05
+    dyn = dynamics(zeta=zeta)
+    dyn.joint_velocity[:, 0] = 1e-4
+    decay = tip_history(dyn, int(10 / F1 / h), h)[:, 1]
+    y = decay[int(1.5 / F1 / h) :]
+    peaks = np.flatnonzero((y[1:-1] > y[:-2]) & (y[1:-1] >= y[2:]) & (y[1:-1] > 0)) + 1
+    delta = np.log(y[peaks][0] / y[peaks][-1]) / (len(peaks) - 1)
+    measured = delta / np.sqrt(4 * np.pi**2 + delta**2)
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    ax.plot(np.arange(len(decay)) * h, decay * 1e3)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("tip displacement (mm)")
+    ax.set_title(f"free decay, zeta = {zeta}")
+    plot = _save(fig, "cantilever.png")
+    return [
+        row("cantilever first frequency / Euler-Bernoulli", f1 / F1, "1 +- 0.01",
+            "Euler-Bernoulli beam, 1.8751^2", abs(f1 / F1 - 1) <= 0.01, plot),
+        row("cantilever damping ratio (log decrement)", measured, f"{zeta} +- 5%",
+            "the configured ratio", abs(measured / zeta - 1) <= 0.05, plot),
+    ]  # fmt: skip
+
+
+def demo_tree_frequency():
+    from treewind.config import load_config
+    from treewind.physics.branches import BranchParameters, build_forest
+    from treewind.scene import build_stand
+    from treewind.trees.measures import height
+
+    config = load_config(ROOT / "configs" / "demo.yaml")
+    stand = build_stand(config)
+    b = config.branches
+    forest = build_forest(
+        stand,
+        BranchParameters(
+            model=b.model,
+            damping_ratio=b.damping_ratio,
+            leaf_mass_per_area=b.leaf_mass_per_area,
+            min_joint_radius=b.min_joint_radius,
+            twist_stiffness_ratio=b.twist_stiffness_ratio,
+        ),
+    )
+    f1 = float(forest.first_frequency[0])
+    tall = float(height(stand.trees[0]))
+    return [row(f"demo aspen ({tall:.1f} m) first sway frequency, Hz", f1,
+                "0.09-0.27 Hz (broadleaf trees 12-56 m)", "Jackson et al. 2019",
+                0.09 <= f1 <= 0.27)]  # fmt: skip
+
+
+def windbreak():
+    from test_windbreak import wake
+
+    x, u = wake(0.3)
+    i = int(np.argmin(u))
+    recovery = float(np.interp(30.0, x, u))
+    x6, u6 = wake(0.6)
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 3.8))
+    ax.plot(x, u, label="optical porosity 0.3")
+    ax.plot(x6, u6, label="optical porosity 0.6")
+    ax.axhspan(0.29, 0.71, xmin=0, xmax=1, color="0.9", zorder=0, label="Loeffler 1992 minima")
+    ax.set_xlabel("distance behind the belt (H)")
+    ax.set_ylabel("u / u0 at 0.5 H")
+    ax.legend()
+    plot = _save(fig, "windbreak.png")
+    src = "Loeffler et al. 1992; Brandle & Finch"
+    return [
+        row("windbreak wake minimum u/u0 (porosity 0.3)", u[i], "0.2-0.75 (measured 0.29-0.71)",
+            src, 0.2 <= u[i] <= 0.75, plot),
+        row("position of the minimum, H", x[i], "2-8 H (measured 2-6 H)", src,
+            2 <= x[i] <= 8, plot),
+        row("recovery u/u0 at 30 H", recovery, ">= 0.9", src, recovery >= 0.9, plot),
+        row("porosity 0.6: minimum", float(u6.min()), f"> {u[i]:.3f} (more porous, less shelter)",
+            "Heisler & DeWalle 1988", u6.min() > u[i], plot),
+    ]  # fmt: skip
+
+
+# --- slow cases -----------------------------------------------------------------------
+
+
+def tortuosity_with_and_without():
+    from treewind.analysis.report import analyze
+    from treewind.config import load_config
+    from treewind.simulation import Simulation
+
+    out = ROOT / "out" / "validation"
+    runs = []
+    for name in ("aspen_light_wind_no_turbulence", "aspen_light_wind"):
+        run_dir = out / name
+        Simulation(load_config(ROOT / "configs" / f"{name}.yaml"), run_dir).run()
+        runs.append(str(run_dir))
+    report = analyze(runs, out / "analysis", start=100 / 24)
+    off = report["aspen_light_wind_no_turbulence"]["metrics"]["all"]["tortuosity"]["median"]
+    on = report["aspen_light_wind"]["metrics"]["all"]["tortuosity"]["median"]
+    return [row("tip-path tortuosity L/D with / without turbulence", on / off, "> 1",
+                "Selino 2011 Fig. 4.3", on > off)]  # fmt: skip
+
+
+def stand_sheltering():
+    from treewind.analysis.report import analyze
+    from treewind.config import load_config
+    from treewind.simulation import Simulation
+
+    run_dir = ROOT / "out" / "validation" / "stand18"
+    Simulation(load_config(ROOT / "configs" / "stand18.yaml"), run_dir).run()
+    report = analyze([str(run_dir)], run_dir / "analysis", start=2.0)
+    stand = report["stand18"]["stand"]
+    return [
+        row("stand: leeward/windward crown-half tip motion (median)",
+            stand["crown_sheltering_median"], "< 1", "Selino 2011 Fig. 4.2",
+            stand["crown_sheltering_median"] < 1),
+    ]  # fmt: skip
+
+
+FAST = (noise_spectrum, k_epsilon_decay, cantilever, demo_tree_frequency, windbreak)
+SLOW = (tortuosity_with_and_without, stand_sheltering)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--slow", action="store_true", help="also run the slow cases")
+    args = parser.parse_args()
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import machine
+
+    cases = FAST + (SLOW if args.slow else ())
+    rows, timings = [], []
+    for case in cases:
+        t0 = time.perf_counter()
+        rows += case()
+        timings.append((case.__name__, time.perf_counter() - t0))
+        print(f"{case.__name__}: {timings[-1][1]:.1f} s", flush=True)
+    info = machine.describe()
+    lines = [
+        "# treewind validation report",
+        "",
+        "Regenerated by `make validate` (validation/run.py); do not edit by hand.",
+        f"Machine: {', '.join(f'{k} {v}' for k, v in info.items())}.",
+        "" if args.slow else "Fast cases only (`make validate-slow` adds the coupled runs).",
+        "",
+        "| quantity | treewind | reference | source | pass |",
+        "|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['quantity']} | {r['value']} | {r['reference']} | {r['source']} |"
+            f" {'pass' if r['pass'] else '**FAIL**'} |"
+        )
+    lines += ["", "## Plots", ""]
+    for plot in dict.fromkeys(r["plot"] for r in rows if r["plot"]):
+        lines += [f"![{plot}]({plot})", ""]
+    lines += ["## Time per case", ""] + [f"- {n}: {s:.1f} s" for n, s in timings]
+    from treewind.io.atomic import atomic_path
+
+    with atomic_path(HERE / "report.md") as tmp:
+        tmp.write_text("\n".join(lines) + "\n")
+    failed = [r["quantity"] for r in rows if not r["pass"]]
+    print(f"wrote {HERE / 'report.md'}: {len(rows) - len(failed)}/{len(rows)} pass")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
