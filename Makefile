@@ -8,7 +8,7 @@ STAMP  := $(VENV)/.installed-stamp
 
 VALIDATOR := tools/node_modules/gltf-validator/package.json
 
-.PHONY: install demo test lint bench clean
+.PHONY: install demo test lint bench validate validate-slow clean
 
 install: $(STAMP) $(VALIDATOR)
 
