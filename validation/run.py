@@ -164,11 +164,42 @@ def demo_tree_frequency():
             twist_stiffness_ratio=b.twist_stiffness_ratio,
         ),
     )
-    f1 = float(forest.first_frequency[0])
+    rayleigh = float(forest.first_frequency[0])
     tall = float(height(stand.trees[0]))
-    return [row(f"demo aspen ({tall:.1f} m) first sway frequency, Hz", f1,
-                "0.09-0.27 Hz (broadleaf trees 12-56 m)", "Jackson et al. 2019",
-                0.09 <= f1 <= 0.27)]  # fmt: skip
+    # free vibration: kick the trunk's joints, follow the trunk top for 10 s
+    from treewind.physics.branches import BranchDynamics
+
+    dyn = BranchDynamics(forest, b.model)
+    trunk = np.flatnonzero(stand.trees[0].segment_order == 0)
+    dyn.joint_velocity[trunk, 0] = 1e-3
+    h, steps = 1 / 240, 2400
+    zero = np.zeros((forest.segment_count, 3))
+    y = np.empty(steps)
+    for s in range(steps):
+        dyn.step(zero, dyn.base.copy(), h)
+        y[s] = dyn.base[trunk[-1], 1]
+    y -= y.mean()
+    spectrum = np.abs(np.fft.rfft(y * np.hanning(steps)))
+    freq = np.fft.rfftfreq(steps, h)
+    band = (freq >= 0.2) & (freq <= 6.0)
+    f1 = float(freq[band][np.argmax(spectrum[band])])
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    ax.semilogy(freq[1:], spectrum[1:])
+    ax.axvspan(0.09, 0.27, color="0.85", label="Jackson et al. 2019")
+    ax.axvline(rayleigh, ls="--", label=f"Rayleigh estimate {rayleigh:.2f} Hz")
+    ax.set_xlim(0, 6)
+    ax.set_xlabel("f (Hz)")
+    ax.set_ylabel("trunk-top displacement spectrum")
+    ax.legend()
+    plot = _save(fig, "demo_tree_sway.png")
+    band_text = "0.09-0.27 Hz (broadleaf trees 12-56 m)"
+    return [
+        row(f"demo aspen ({tall:.1f} m): first sway frequency (free vibration), Hz", f1,
+            band_text, "Jackson et al. 2019", 0.09 <= f1 <= 0.27, plot),
+        row("demo aspen: Rayleigh estimate (sets the damping), Hz", rayleigh, band_text,
+            "Jackson et al. 2019", 0.09 <= rayleigh <= 0.27, plot),
+    ]  # fmt: skip
 
 
 def windbreak():
