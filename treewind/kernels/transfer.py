@@ -256,6 +256,18 @@ def particles_to_grid(
     ww[:] = weights[su + sv : su + sv + sw].reshape(w.shape)
 
 
+@njit(cache=True, inline="always")
+def _midpoint_move(u, v, w, position, p, gx, gy, gz, a, b, c, h, dt, y_periodic):
+    """The second stage of RK2: particle p (at gx, gy, gz in cell units, grid velocity
+    (a, b, c) m/s there) moves by dt times the grid velocity at the half-step point."""
+    gx += 0.5 * dt * a / h
+    gy += 0.5 * dt * b / h
+    gz += 0.5 * dt * c / h
+    position[p, 0] += dt * sample_face(u, gx, gy, gz, 0.0, 0.5, 0.5, y_periodic)
+    position[p, 1] += dt * sample_face(v, gx, gy, gz, 0.5, 0.0, 0.5, y_periodic)
+    position[p, 2] += dt * sample_face(w, gx, gy, gz, 0.5, 0.5, 0.0, y_periodic)
+
+
 @njit(cache=True, parallel=True)
 def grid_to_particles_and_advect(
     u_new,
@@ -290,12 +302,7 @@ def grid_to_particles_and_advect(
         velocity[p, 0] = flip_ratio * (velocity[p, 0] + un - uo) + (1 - flip_ratio) * un
         velocity[p, 1] = flip_ratio * (velocity[p, 1] + vn - vo) + (1 - flip_ratio) * vn
         velocity[p, 2] = flip_ratio * (velocity[p, 2] + wn - wo) + (1 - flip_ratio) * wn
-        gx += 0.5 * dt * un / h
-        gy += 0.5 * dt * vn / h
-        gz += 0.5 * dt * wn / h
-        position[p, 0] = x + dt * sample_face(u_new, gx, gy, gz, 0.0, 0.5, 0.5, y_periodic)
-        position[p, 1] = y + dt * sample_face(v_new, gx, gy, gz, 0.5, 0.0, 0.5, y_periodic)
-        position[p, 2] = z + dt * sample_face(w_new, gx, gy, gz, 0.5, 0.5, 0.0, y_periodic)
+        _midpoint_move(u_new, v_new, w_new, position, p, gx, gy, gz, un, vn, wn, h, dt, y_periodic)
 
 
 @njit(cache=True)
@@ -360,12 +367,7 @@ def advect_rk2(u, v, w, position, origin, h, y_periodic, dt, first_stage):
             a = sample_face(u, gx, gy, gz, 0.0, 0.5, 0.5, y_periodic)
             b = sample_face(v, gx, gy, gz, 0.5, 0.0, 0.5, y_periodic)
             c = sample_face(w, gx, gy, gz, 0.5, 0.5, 0.0, y_periodic)
-        gx += 0.5 * dt * a / h
-        gy += 0.5 * dt * b / h
-        gz += 0.5 * dt * c / h
-        position[p, 0] = x + dt * sample_face(u, gx, gy, gz, 0.0, 0.5, 0.5, y_periodic)
-        position[p, 1] = y + dt * sample_face(v, gx, gy, gz, 0.5, 0.0, 0.5, y_periodic)
-        position[p, 2] = z + dt * sample_face(w, gx, gy, gz, 0.5, 0.5, 0.0, y_periodic)
+        _midpoint_move(u, v, w, position, p, gx, gy, gz, a, b, c, h, dt, y_periodic)
 
 
 @njit(cache=True)
