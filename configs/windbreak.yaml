@@ -1,20 +1,21 @@
 # A shelterbelt: a row of young quaking aspens 2 m apart across the wind (periodic
 # sides make it endless), for the wake profile behind it against shelterbelt
 # measurements (Loeffler et al. 1992: minimum wind 29-71% of the open wind, 2-6 heights
-# downwind). The xz slice at crown mid-height shows the wake:
+# downwind). The xz slice between two trees shows the wake; `make validate-slow`
+# reads its time average at half the tree height (the last 8 s) against them:
 #   treewind simulate configs/windbreak.yaml
 #   treewind slices out/windbreak
-# About 4 minutes on 2 cores. SI units.
+# About 12 minutes on 2 cores. SI units.
 
 seed: 0
 
 time:
   fps: 24
-  duration: 6.0
+  duration: 24.0            # s: the wake takes ~18 s to cross the box
   max_substeps: 16          # the drag on the lightest twigs needs ~14
 
 domain:
-  size: [80.0, 8.0, 24.0]   # m: 8 m across (4 trees, periodic), long for the wake
+  size: [120.0, 8.0, 24.0]  # m: 8 m across (4 trees, periodic), 15 tree heights of wake
   cell: 0.8
   particles_per_cell: 8
   lateral: periodic
@@ -46,6 +47,6 @@ stand:
 output:
   dir: out/windbreak
   exr:
-    every: 24
+    every: 6                # 4 slices a second for the time average
     slices:
       xz_center: {axis: y, at: 0.0}

@@ -60,10 +60,50 @@ def zero_crossing_frequency(signal, h):
 
 
 def test_rayleigh_estimate_of_the_first_frequency():
-    """Rayleigh's quotient with the static deflection shape: an upper bound within 1%."""
+    """Inverse iteration with Rayleigh's quotient: an upper bound within 1%."""
     dyn = dynamics()
     assert dyn.forest.first_frequency[0] == pytest.approx(F1, rel=0.01)
     assert dyn.forest.first_frequency[0] >= F1 * 0.998  # an upper bound (chain within 0.2%)
+
+
+def forked_tree():
+    """A 10 m x 0.3 m trunk (8 links) with one 4 m x 3 cm horizontal branch at 5 m: its
+    lowest mode is the branch swaying, which a uniform sideways load hardly isolates."""
+    builder = TreeBuilder("fork")
+    for i in range(8):
+        builder.add_segment(i - 1, [0, 0, 1.25 * i], [0, 0, 1.25 * (i + 1)], 0.3, 0.3)
+    for j in range(8):
+        parent = 3 if j == 0 else 8 + j - 1
+        builder.add_segment(parent, [0, 0.5 * j, 5.0], [0, 0.5 * (j + 1), 5.0], 0.03, 0.03)
+    return builder.finalize(UNIFORM)
+
+
+def test_first_mode_of_a_branched_tree_matches_its_free_vibration():
+    """The inverse-iteration estimate against the dynamics itself: released from its
+    static deflection under a sideways load, the undamped branch tip swings at the
+    tree's lowest frequency. 1%: the zero-crossing frequency of 6 s of swing at
+    h = 1/480 (about 8 periods) resolves it to a few 0.1%. The one-pass
+    static-deflection estimate (`max_iterations=1`) is more than 5% too high here: the
+    trunk's share of that shape is a stiffer mode."""
+    from treewind.physics.branches import _joint_stiffness, _segment_dynamics, first_mode_frequency
+
+    tree = forked_tree()
+    dyn = dynamics(tree)
+    h, m = 1 / 480, dyn.forest.segment_count
+    load = np.zeros((m, 3))
+    load[:, 0] = dyn.forest.mass
+    for _ in range(int(4 / h)):
+        dyn.step(load, dyn.base.copy(), h)
+    swing = np.empty(int(6 / h))
+    for s in range(swing.size):
+        dyn.step(np.zeros((m, 3)), dyn.base.copy(), h)
+        swing[s] = dyn.base[-1, 0]
+    measured = zero_crossing_frequency(swing - swing.mean(), h)
+    assert dyn.forest.first_frequency[0] == pytest.approx(measured, rel=0.01)
+    mass, com, inertia = _segment_dynamics(tree, 0.0)
+    one_pass = first_mode_frequency(tree, mass, com[:, 2], inertia, _joint_stiffness(tree),
+                                    max_iterations=1)  # fmt: skip
+    assert one_pass > 1.05 * measured
 
 
 def test_cantilever_first_frequency():

@@ -15,7 +15,10 @@ from treewind.config import (
     parse_config,
 )
 
-CONFIGS = sorted((Path(__file__).resolve().parents[1] / "configs").glob("*.yaml"))
+SHIPPED = sorted((Path(__file__).resolve().parents[1] / "configs").glob("*.yaml"))
+#: sweep files (`treewind sweep`) have top-level axes; the others are run configs
+SWEEPS = [p for p in SHIPPED if "axes" in (yaml.safe_load(p.read_text()) or {})]
+CONFIGS = [p for p in SHIPPED if p not in SWEEPS]
 
 
 def errors_of(text: str, tmp_path: Path) -> str:
@@ -176,6 +179,16 @@ def test_shipped_configs_plan_without_warnings(path, tmp_path):
     result = CliRunner().invoke(cli, ["simulate", str(path), "-o", str(tmp_path), "--dry-run"])
     assert result.exit_code == 0, result.output
     assert "warning" not in result.output
+
+
+@pytest.mark.parametrize("path", SWEEPS, ids=[p.name for p in SWEEPS])
+def test_shipped_sweeps_expand_into_valid_runs(path, tmp_path):
+    from treewind.sweep.engine import prepare
+
+    sweep = prepare(path, tmp_path / "sweep")
+    assert len(sweep.runs) >= 2
+    for text in sweep.texts:
+        assert parse_config(text, base_dir=path.parent).wind.model in ("flip", "prescribed")
 
 
 def test_schema_is_json_and_forbids_extra_keys():

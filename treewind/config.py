@@ -658,6 +658,11 @@ def parse_config(
         raise ConfigError(
             f"{source}: the top level must be a mapping of sections (seed, time, ...)."
         )
+    if "axes" in data and "base" in data:
+        raise ConfigError(
+            f"{source}: this is a sweep file (base, axes), not a run config; run it with"
+            f" 'treewind sweep {source}'."
+        )
     errors = [(line, key, msg) for line, key, msg in problems]
     try:
         config = TreewindConfig.model_validate(

@@ -4,8 +4,9 @@ Each case computes one of treewind's figures, compares it with its reference (a 
 a band from the source named in the table) and draws a plot. The cases reuse the
 helpers of the test suite (tests/), so the report and the tests measure the same thing.
 
-    python validation/run.py            # the fast cases (about a minute)
-    python validation/run.py --slow     # and the slow ones (coupled runs, minutes)
+    python validation/run.py            # the fast cases (about 2 minutes)
+    python validation/run.py --slow     # and the slow ones (canopy, coupled runs: ~30 min)
+    python validation/run.py --slow --reuse   # keep complete runs of out/validation/
 
 The report is written, never hand-edited: validation/report.md and validation/*.png.
 """
@@ -46,7 +47,7 @@ def row(quantity, value, reference, source, passed, plot=None, fmt="{:.4g}"):
         "value": fmt.format(value) if isinstance(value, float | np.floating) else str(value),
         "reference": reference,
         "source": source,
-        "pass": bool(passed),
+        "pass": None if passed is None else bool(passed),  # None: not applicable
         "plot": plot,
     }
 
@@ -164,16 +165,17 @@ def demo_tree_frequency():
             twist_stiffness_ratio=b.twist_stiffness_ratio,
         ),
     )
-    rayleigh = float(forest.first_frequency[0])
+    lowest = float(forest.first_frequency[0])
     tall = float(height(stand.trees[0]))
-    # free vibration: kick the trunk's joints, follow the trunk top for 10 s
     from treewind.physics.branches import BranchDynamics
 
+    h = 1 / 240
+    zero = np.zeros((forest.segment_count, 3))
+    # 1. whole-tree sway: kick the trunk's joints, follow the trunk top for 10 s
     dyn = BranchDynamics(forest, b.model)
     trunk = np.flatnonzero(stand.trees[0].segment_order == 0)
     dyn.joint_velocity[trunk, 0] = 1e-3
-    h, steps = 1 / 240, 2400
-    zero = np.zeros((forest.segment_count, 3))
+    steps = 2400
     y = np.empty(steps)
     for s in range(steps):
         dyn.step(zero, dyn.base.copy(), h)
@@ -182,23 +184,40 @@ def demo_tree_frequency():
     spectrum = np.abs(np.fft.rfft(y * np.hanning(steps)))
     freq = np.fft.rfftfreq(steps, h)
     band = (freq >= 0.2) & (freq <= 6.0)
-    f1 = float(freq[band][np.argmax(spectrum[band])])
+    f_sway = float(freq[band][np.argmax(spectrum[band])])
+    # 2. the lowest mode: release the crown from its deflection under a sideways load
+    #    (2 s ramp, 2 s hold) and follow the mass-weighted projection on that shape
+    dyn = BranchDynamics(forest, b.model)
+    rest = dyn.base.copy()
+    load = np.zeros_like(zero)
+    load[:, 0] = forest.mass
+    for s in range(int(4 / h)):
+        dyn.step(load * min(1.0, s * h / 2), dyn.base.copy(), h)
+    shape = dyn.base - rest
+    weight = forest.mass[:, None] * shape
+    modal = np.empty(int(8 / h))
+    for s in range(modal.size):
+        dyn.step(zero, dyn.base.copy(), h)
+        modal[s] = np.sum(weight * (dyn.base - rest)) / np.sum(weight * shape)
+    up = np.flatnonzero((modal[:-1] < 0) & (modal[1:] >= 0))
+    f_release = float(1.0 / np.mean(np.diff(up)) / h)
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 3.8))
-    ax.semilogy(freq[1:], spectrum[1:])
+    ax.semilogy(freq[1:], spectrum[1:], label="trunk top after a trunk kick")
     ax.axvspan(0.09, 0.27, color="0.85", label="Jackson et al. 2019")
-    ax.axvline(rayleigh, ls="--", label=f"Rayleigh estimate {rayleigh:.2f} Hz")
+    ax.axvline(lowest, ls="--", label=f"lowest mode (inverse iteration) {lowest:.2f} Hz")
     ax.set_xlim(0, 6)
     ax.set_xlabel("f (Hz)")
     ax.set_ylabel("trunk-top displacement spectrum")
-    ax.legend()
+    ax.legend(fontsize=8)
     plot = _save(fig, "demo_tree_sway.png")
     band_text = "0.09-0.27 Hz (broadleaf trees 12-56 m)"
     return [
-        row(f"demo aspen ({tall:.1f} m): first sway frequency (free vibration), Hz", f1,
-            band_text, "Jackson et al. 2019", 0.09 <= f1 <= 0.27, plot),
-        row("demo aspen: Rayleigh estimate (sets the damping), Hz", rayleigh, band_text,
-            "Jackson et al. 2019", 0.09 <= rayleigh <= 0.27, plot),
+        row(f"demo aspen ({tall:.1f} m): trunk sway frequency (free vibration), Hz", f_sway,
+            band_text, "Jackson et al. 2019", 0.09 <= f_sway <= 0.27, plot),
+        row("demo aspen: lowest mode, inverse iteration (sets the damping) / free release",
+            lowest / f_release, "1 +- 0.03", "the model's own free vibration",
+            abs(lowest / f_release - 1) <= 0.03, plot),
     ]  # fmt: skip
 
 
@@ -230,20 +249,146 @@ def windbreak():
     ]  # fmt: skip
 
 
+def canopy_profile():
+    from test_canopy_profile import (
+        BETA_BAND,
+        DRAG_COEFFICIENT,
+        LAI,
+        attenuation_coefficient,
+        canopy_profile,
+        reference_band,
+    )
+
+    low, high = reference_band()
+    z, u, _ = canopy_profile()
+    a = attenuation_coefficient(z, u)
+    z6, u6, _ = canopy_profile(restoring_time=6.0)
+    a6 = attenuation_coefficient(z6, u6)
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(4.8, 4.2))
+    ax.semilogx(u, z, "o-", label=f"no restoring force: a = {a:.2f}")
+    ax.semilogx(u6, z6, "s-", label=f"restoring force, 6 s: a = {a6:.2f}")
+    zz = np.linspace(0.5, 1.0, 20)
+    mid = DRAG_COEFFICIENT * LAI / (2 * 0.3**2)
+    ax.semilogx(
+        np.exp(mid * (zz - 1)), zz, "k--", label=f"Harman & Finnigan, beta 0.3: a = {mid:.2f}"
+    )
+    ax.axhline(1.0, color="0.7", lw=0.8)
+    ax.set_xlabel("u / u_h")
+    ax.set_ylabel("z / h")
+    ax.legend(fontsize=8)
+    plot = _save(fig, "canopy_profile.png")
+    band = f"{low:.2f}-{high:.2f} (c_d LAI / (2 beta^2), beta {BETA_BAND[0]}-{BETA_BAND[1]})"
+    src = "Harman & Finnigan 2007; Cionco 1965"
+    return [
+        row("canopy attenuation coefficient a (upper canopy, no restoring force)", a, band, src,
+            low <= a <= high, plot),
+        row("canopy attenuation coefficient a (restoring force, 6 s)", a6, band, src,
+            low <= a6 <= high, plot),
+    ]  # fmt: skip
+
+
 # --- slow cases -----------------------------------------------------------------------
+
+
+#: --reuse: take complete runs of the same resolved config from out/validation/
+REUSE = {"enabled": False, "reused": []}
+
+
+def _simulated(name: str) -> Path:
+    """Run configs/<name>.yaml into out/validation/<name>; with --reuse, keep a complete
+    run of the same resolved config there (same config, same frames, as long as the
+    code did not change since: the option is for re-running the analysis)."""
+    import json
+
+    from treewind.config import dump_resolved, load_config
+    from treewind.simulation import Simulation
+
+    config = load_config(ROOT / "configs" / f"{name}.yaml")
+    run_dir = ROOT / "out" / "validation" / name
+    resolved = run_dir / "config.resolved.yaml"
+    info = run_dir / "run.json"
+    if (
+        REUSE["enabled"]
+        and info.is_file()
+        and json.loads(info.read_text()).get("status") == "complete"
+        and resolved.is_file()
+        and resolved.read_text() == dump_resolved(config)
+    ):
+        stamp = json.loads(info.read_text()).get("updated")
+        print(f"  reusing the complete run {run_dir} ({stamp})", flush=True)
+        REUSE["reused"].append(f"{name} (simulated {stamp})")
+        return run_dir
+    if run_dir.exists():
+        import shutil
+
+        shutil.rmtree(run_dir)
+    Simulation(config, run_dir).run()
+    return run_dir
+
+
+def windbreak_trees():
+    """configs/windbreak.yaml: the wake of the aspen row at half its height, between
+    two trees, averaged over the last 8 s, against the shelterbelt measurements."""
+    from treewind.config import load_config
+    from treewind.io.slices import read_slice
+    from treewind.scene import build_stand
+    from treewind.trees.measures import height
+
+    config = load_config(ROOT / "configs" / "windbreak.yaml")
+    run_dir = _simulated("windbreak")
+    stand = build_stand(config)
+    tall = max(float(height(t)) for t in stand.trees)
+    x_row = float(stand.position[:, 0].mean())
+    profiles = []
+    for path in sorted((run_dir / "exr").glob("xz_center.*.exr")):
+        channels, meta = read_slice(path)
+        if meta["treewind:time"] < config.time.duration - 8.0:
+            continue
+        ux = channels["u.x"][::-1]  # rows bottom-up
+        cell = meta["treewind:cell"]
+        z = meta["treewind:origin"][2] + cell * np.arange(ux.shape[0])
+        x = meta["treewind:origin"][0] + cell * np.arange(ux.shape[1])
+        profiles.append([np.interp(0.5 * tall, z, ux[:, j]) for j in range(x.size)])
+    event = config.wind.event[0].speed
+    p = config.wind.profile
+    u0 = (
+        event
+        * np.log(0.5 * tall / p.roughness_length)
+        / np.log(p.reference_height / p.roughness_length)
+    )
+    u = np.mean(profiles, axis=0) / u0
+    xi = (x - x_row) / tall
+    behind = xi > 0
+    i = int(np.argmin(np.where(behind, u, np.inf)))
+    end = float(u[behind][-4:].mean())
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 3.8))
+    ax.plot(xi, u, label=f"aspen row, {len(profiles)} slices of the last 8 s")
+    ax.axhspan(0.29, 0.71, color="0.9", zorder=0, label="Loeffler 1992 minima (dense belts)")
+    ax.axvspan(2, 6, color="0.8", alpha=0.4, zorder=0, label="their position, 2-6 H")
+    ax.set_xlabel("distance behind the row (H)")
+    ax.set_ylabel("u / u0 at 0.5 H")
+    ax.legend(fontsize=8)
+    plot = _save(fig, "windbreak_trees.png")
+    src = "Loeffler et al. 1992 (belts of porosity 0-31%)"
+    title = f"aspen row (windbreak.yaml, {len(stand.trees)} trees {tall:.1f} m tall, 2 m apart)"
+    reach = float(xi[behind][-1])
+    return [
+        row(f"{title}: wake minimum u/u0", u[i], "0.29-0.71", src, 0.29 <= u[i] <= 0.71, plot),
+        row("aspen row: position of the minimum, H", xi[i], "2-6 H", src, 2 <= xi[i] <= 6, plot),
+        row(f"aspen row: u/u0 at the end of the box ({reach:.0f} H)", end, ">= 0.9 by 30 H",
+            "Brandle & Finch", end >= 0.9 if reach >= 30 else None, plot),
+    ]  # fmt: skip
 
 
 def tortuosity_with_and_without():
     from treewind.analysis.report import analyze
-    from treewind.config import load_config
-    from treewind.simulation import Simulation
 
     out = ROOT / "out" / "validation"
-    runs = []
-    for name in ("aspen_light_wind_no_turbulence", "aspen_light_wind"):
-        run_dir = out / name
-        Simulation(load_config(ROOT / "configs" / f"{name}.yaml"), run_dir).run()
-        runs.append(str(run_dir))
+    runs = [
+        str(_simulated(name)) for name in ("aspen_light_wind_no_turbulence", "aspen_light_wind")
+    ]
     report = analyze(runs, out / "analysis", start=100 / 24)
     off = report["aspen_light_wind_no_turbulence"]["metrics"]["all"]["tortuosity"]["median"]
     on = report["aspen_light_wind"]["metrics"]["all"]["tortuosity"]["median"]
@@ -253,11 +398,8 @@ def tortuosity_with_and_without():
 
 def stand_sheltering():
     from treewind.analysis.report import analyze
-    from treewind.config import load_config
-    from treewind.simulation import Simulation
 
-    run_dir = ROOT / "out" / "validation" / "stand18"
-    Simulation(load_config(ROOT / "configs" / "stand18.yaml"), run_dir).run()
+    run_dir = _simulated("stand18")
     report = analyze([str(run_dir)], run_dir / "analysis", start=2.0)
     stand = report["stand18"]["stand"]
     return [
@@ -268,16 +410,22 @@ def stand_sheltering():
 
 
 FAST = (noise_spectrum, k_epsilon_decay, cantilever, demo_tree_frequency, windbreak)
-SLOW = (tortuosity_with_and_without, stand_sheltering)
+SLOW = (canopy_profile, windbreak_trees, tortuosity_with_and_without, stand_sheltering)
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--slow", action="store_true", help="also run the slow cases")
+    parser.add_argument(
+        "--reuse",
+        action="store_true",
+        help="reuse complete runs of the same config in out/validation (analysis changes only)",
+    )
     args = parser.parse_args()
     sys.path.insert(0, str(ROOT / "benchmarks"))
     import machine
 
+    REUSE["enabled"] = args.reuse
     cases = FAST + (SLOW if args.slow else ())
     rows, timings = [], []
     for case in cases:
@@ -299,17 +447,19 @@ def main() -> int:
     for r in rows:
         lines.append(
             f"| {r['quantity']} | {r['value']} | {r['reference']} | {r['source']} |"
-            f" {'pass' if r['pass'] else '**FAIL**'} |"
+            f" {'n/a' if r['pass'] is None else 'pass' if r['pass'] else '**FAIL**'} |"
         )
     lines += ["", "## Plots", ""]
     for plot in dict.fromkeys(r["plot"] for r in rows if r["plot"]):
         lines += [f"![{plot}]({plot})", ""]
     lines += ["## Time per case", ""] + [f"- {n}: {s:.1f} s" for n, s in timings]
+    if REUSE["reused"]:
+        lines += ["", "Reused runs (--reuse): " + ", ".join(REUSE["reused"]) + "."]
     from treewind.io.atomic import atomic_path
 
     with atomic_path(HERE / "report.md") as tmp:
         tmp.write_text("\n".join(lines) + "\n")
-    failed = [r["quantity"] for r in rows if not r["pass"]]
+    failed = [r["quantity"] for r in rows if r["pass"] is False]
     print(f"wrote {HERE / 'report.md'}: {len(rows) - len(failed)}/{len(rows)} pass")
     return 1 if failed else 0
 

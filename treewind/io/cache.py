@@ -49,7 +49,7 @@ TOPOLOGY_KEYS = {
     "leaf_size": "(l, 2) float64, m: (length, width)",
     "tree_position": "(t, 3) float64, m: base of each tree",
     "tree_rotation": "(t,) float64, rad: rotation of each tree about z",
-    "tree_first_frequency": "(t,) float64, Hz: Rayleigh estimate of the first sway mode",
+    "tree_first_frequency": "(t,) float64, Hz: each tree's lowest mode (inverse iteration)",
     "fps": "() float64, frames per second",
 }
 

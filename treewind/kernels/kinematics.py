@@ -62,6 +62,20 @@ def accumulate_subtree(parent, value, out):
 
 
 @njit(cache=True, fastmath=False)
+def accumulate_from_root(parent, value, out):
+    """out[i] = value[i] + out[parent[i]]: the sum of value over i and all its ancestors
+    (root to leaves).
+
+    parent: (m,) integer with parent[i] < i; value, out: (m, c) float64.
+    """
+    m, c = value.shape
+    for i in range(m):
+        p = parent[i]
+        for j in range(c):
+            out[i, j] = value[i, j] + (out[p, j] if p >= 0 else 0.0)
+
+
+@njit(cache=True, fastmath=False)
 def _qmul(aw, ax, ay, az, bw, bx, by, bz):
     return (
         aw * bw - ax * bx - ay * by - az * bz,

@@ -13,8 +13,8 @@ k_twist = G (pi r^4 / 2) / l_joint with G = E / 16 (k_twist = k_bend / 8; the ra
 be raised with `twist_stiffness_ratio`), a typical ratio of the longitudinal
 shear modulus to Young's modulus of wood.
 Damping: stiffness-proportional, c = beta k, beta = 2 zeta / omega_1 so that each tree's
-first sway mode has the configured damping ratio zeta; omega_1 is the tree's Rayleigh
-estimate (`rayleigh_first_frequency`); higher, stiffer modes (twigs) are damped more.
+lowest mode has the configured damping ratio zeta; omega_1 is found by inverse
+iteration (`first_mode_frequency`); higher, stiffer modes (twigs) are damped more.
 """
 
 from dataclasses import dataclass
@@ -29,7 +29,7 @@ from treewind.kernels.branches import (
     posed_frames,
     scratch_arrays,
 )
-from treewind.kernels.kinematics import accumulate_subtree
+from treewind.kernels.kinematics import accumulate_from_root, accumulate_subtree
 from treewind.state import Stand, TreeModel
 from treewind.trees.measures import rest_pose, segment_mass
 
@@ -61,7 +61,7 @@ class Forest:
     mass: (m,) kg (wood + leaves); com_local: (m, 3) m; inertia_local: (m, 3) kg m^2
     stiffness, damping: (m, 3) N m/rad, N m s/rad (axes x, y bending; z twist)
     base_inertia: (m, 3) kg m^2, each segment's own inertia about its base (independent)
-    first_frequency: (t,) Hz, Rayleigh estimate of each tree's first sway frequency
+    first_frequency: (t,) Hz, each tree's lowest natural frequency (inverse iteration)
     """
 
     tree_first: np.ndarray
@@ -172,46 +172,66 @@ def _joint_stiffness(
     return np.column_stack([k_bend, k_bend, k_twist])
 
 
-def rayleigh_first_frequency(
-    tree: TreeModel, mass: np.ndarray, com_z: np.ndarray, k_bend: np.ndarray
+def first_mode_frequency(
+    tree: TreeModel,
+    mass: np.ndarray,
+    com_z: np.ndarray,
+    inertia: np.ndarray,
+    stiffness: np.ndarray,
+    tolerance: float = 1e-3,
+    max_iterations: int = 60,
 ) -> float:
-    """First sway frequency (Hz) of a tree by Rayleigh's quotient [Rayleigh 1877].
+    """Lowest natural frequency (Hz) of a tree's joint springs and segment masses, by
+    inverse (Stodola) iteration with Rayleigh's quotient [Rayleigh 1877; Bathe 1996,
+    "Finite Element Procedures", §11.2.1].
 
-    The trial shape is the static deflection under lateral loads proportional to the
-    masses (a gravity-like sideways load), computed in joint space for small angles:
-    each joint turns by (moment of the loads on its subtree) / k_bend, each point moves
-    by the sum over its ancestors of theta x arm. omega^2 = sum F . u / sum m |u|^2.
-    Rayleigh's quotient bounds omega_1 from above and is within about 1% for
-    cantilever-like shapes.
+    mass, com_z: (m,) kg and m (COM along the segment axis); inertia: (m, 3) kg m^2
+    principal, about the COM, segment frame; stiffness: (m, 3) N m/rad (bend x, bend y,
+    twist z, segment frame).
+
+    One iteration, in joint space for small angles: put the inertial load of the last
+    shape u on every COM, F_i = m_i u_i; each joint turns by its subtree's moment
+    divided by its own stiffness per axis (twist is softer than bending), theta =
+    R K^-1 R^T M_j; each COM moves by the sum over its ancestors of theta_j x (x - b_j).
+    Rayleigh's quotient omega^2 = sum F . u' / (sum m |u'|^2 + sum w' . I w') (w' the
+    segments' absolute rotations) bounds omega_1^2 from above and falls towards it.
+    The first pass (a uniform sideways load) is the classic static-deflection estimate;
+    for a branched crown it can be 3x too high, because the lowest modes are single
+    branches swaying, not the whole tree: the iteration is run until the quotient moves
+    by less than `tolerance` (relative) between passes.
     """
     pose = rest_pose(tree)
     m = tree.segment_count
-    x = pose.base + pose.axis * com_z[:, None]  # (m, 3) centres of mass
-    load = np.zeros((m, 3))
-    load[:, 0] = mass  # sideways load along +x, F_i = m_i * 1 m/s^2
-    # moment of the loads of each subtree about each joint: sum (x_i - b_j) x F_i
-    moment_origin = np.cross(x, load)
+    parent = tree.segment_parent
+    axis = quat.rotate(pose.rotation, np.broadcast_to([0.0, 0.0, 1.0], (m, 3)))
+    x = pose.base + axis * com_z[:, None]  # (m, 3) centres of mass
+    to_local = pose.rotation * np.array([1.0, -1.0, -1.0, -1.0])
+    shape = np.zeros((m, 3))
+    shape[:, 0] = 1.0  # first load: uniform sideways acceleration
     sum_moment = np.empty((m, 3))
     sum_force = np.empty((m, 3))
-    for c in range(3):
-        accumulate_subtree(
-            tree.segment_parent, np.ascontiguousarray(moment_origin[:, c]), sum_moment[:, c]
-        )
-        accumulate_subtree(tree.segment_parent, np.ascontiguousarray(load[:, c]), sum_force[:, c])
-    moment = sum_moment - np.cross(pose.base, sum_force)
-    theta = moment / k_bend[:, None]
-    # displacement of each COM: sum over ancestors j (and itself) of theta_j x (x - b_j)
-    # = (sum theta_j) x x - sum theta_j x b_j, as prefix sums from the root
-    prefix_theta = theta.copy()
-    prefix_tb = np.cross(theta, pose.base)
-    for i in range(1, m):
-        p = tree.segment_parent[i]
-        prefix_theta[i] += prefix_theta[p]
-        prefix_tb[i] += prefix_tb[p]
-    u = np.cross(prefix_theta, x) - prefix_tb
-    work = np.sum(load * u)
-    kinetic = np.sum(mass * np.sum(u * u, axis=1))
-    return float(np.sqrt(work / kinetic) / (2 * np.pi))
+    absolute_theta = np.empty((m, 3))
+    absolute_theta_cross_base = np.empty((m, 3))
+    previous = np.inf
+    for _ in range(max_iterations):
+        load = mass[:, None] * shape
+        moment_origin = np.cross(x, load)
+        for c in range(3):
+            accumulate_subtree(parent, np.ascontiguousarray(moment_origin[:, c]), sum_moment[:, c])
+            accumulate_subtree(parent, np.ascontiguousarray(load[:, c]), sum_force[:, c])
+        moment = sum_moment - np.cross(pose.base, sum_force)  # about each joint, world
+        theta = quat.rotate(pose.rotation, quat.rotate(to_local, moment) / stiffness)
+        accumulate_from_root(parent, theta, absolute_theta)
+        accumulate_from_root(parent, np.cross(theta, pose.base), absolute_theta_cross_base)
+        deflection = np.cross(absolute_theta, x) - absolute_theta_cross_base
+        spin = quat.rotate(to_local, absolute_theta)
+        kinetic = np.sum(mass * np.sum(deflection**2, axis=1)) + np.sum(inertia * spin**2)
+        omega = np.sqrt(np.sum(load * deflection) / kinetic)
+        shape = deflection / np.abs(deflection).max()
+        if abs(previous - omega) <= tolerance * omega:
+            break
+        previous = omega
+    return float(omega / (2 * np.pi))
 
 
 def build_forest(stand: Stand, params: BranchParameters) -> Forest:
@@ -222,7 +242,7 @@ def build_forest(stand: Stand, params: BranchParameters) -> Forest:
     for tree, position, angle in zip(stand.trees, stand.position, stand.rotation, strict=True):
         mass, com, inertia = _segment_dynamics(tree, params.leaf_mass_per_area)
         stiffness = _joint_stiffness(tree, params.min_joint_radius, params.twist_stiffness_ratio)
-        f1 = rayleigh_first_frequency(tree, mass, com[:, 2], stiffness[:, 0])
+        f1 = first_mode_frequency(tree, mass, com[:, 2], inertia, stiffness)
         frequencies.append(f1)
         if params.model == "articulated":
             damping = stiffness * (2.0 * params.damping_ratio / (2.0 * np.pi * f1))

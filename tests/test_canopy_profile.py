@@ -1,0 +1,93 @@
+"""Wind inside a homogeneous canopy: the exponential profile of the upper canopy
+[VALIDATION.md, Canopies].
+
+Cionco (1965, 1972) found the mean wind in the upper part of a dense, horizontally
+homogeneous canopy of height h to fall off as u(z) = u_h exp(a (z / h - 1)), with the
+attenuation coefficient a typically 1-4. Harman & Finnigan 2007 (Boundary-Layer
+Meteorol. 123:339, eqs. 3-6) tie a to the canopy: with the mixing length l = 2 beta^3
+L_c (L_c = 1 / (c_d a_f) the canopy drag length, a_f the frontal area density) the
+profile is u_h exp(beta (z - h) / l), i.e. a = c_d LAI / (2 beta^2), LAI = a_f h, with
+beta = u* / u_h about 0.3 across canopies (0.25-0.35 over their data sets).
+
+The canopy here: h = 4 m, LAI = 2, c_d = 0.2 (so a = 2.2 at beta = 0.3), filled with
+overlapping proxy spheres on a lattice (as the windbreak test), each carrying its share
+of the air's drag constant 1/2 c_d a_f [kernels/coupling.py]. The inflow is a log
+profile over the canopy (z0 = 0.1 h, d = 2/3 h); the profile is read, time-averaged and
+averaged across the box, over the last 12 h of a 24 h long canopy.
+"""
+
+import numpy as np
+import pytest
+
+from treewind.physics.flip import FlipParameters, FlipWind
+from treewind.physics.wind import PrescribedWind, Profile
+
+HEIGHT, LAI, DRAG_COEFFICIENT, CELL = 4.0, 2.0, 0.2, 0.5
+X_CANOPY, CANOPY_LENGTH, TOP, WIDTH, U_REF = 16.0, 24 * HEIGHT, 4 * HEIGHT, 2.0, 5.0
+BETA_BAND = (0.25, 0.35)  # Harman & Finnigan 2007, Table 1
+
+
+def canopy_profile(steps=700, restoring_time=None):
+    """Mean u(z) / u_h in the canopy's downstream half; returns (z / h, u / u_h, u_h).
+
+    restoring_time None: no restorative force, the canopy flow is the inflow's, slowed
+    by the drag and turned by the pressure; a time (s): the restorative force
+    [Selino 2011, §3.4] pulls slow air towards the inflow profile as in a run."""
+    profile = Profile(
+        kind="log", roughness_length=0.1 * HEIGHT, displacement_height=2 / 3 * HEIGHT,
+        reference_height=TOP,
+    )  # fmt: skip
+    wind = PrescribedWind([0.0], [U_REF], profile)
+    length = X_CANOPY + CANOPY_LENGTH + 4 * HEIGHT
+    params = FlipParameters(
+        origin=(0.0, 0.0, 0.0), size=(length, WIDTH, TOP), cell=CELL, seed=0,
+        restoring_time=restoring_time or np.inf, ground_drag=False,
+    )  # fmt: skip
+    flip = FlipWind(params, wind)
+    spacing = CELL / 2
+    xs = np.arange(X_CANOPY + spacing / 2, X_CANOPY + CANOPY_LENGTH, spacing)
+    ys = np.arange(spacing / 2, WIDTH, spacing)
+    zs = np.arange(spacing / 2, HEIGHT, spacing)
+    centres = np.ascontiguousarray(
+        np.stack(np.meshgrid(xs, ys, zs, indexing="ij"), -1).reshape(-1, 3)
+    )
+    radius = 0.9 * spacing
+    share = spacing**3 / (4.0 / 3.0 * np.pi * radius**3)
+    frontal_density = LAI / HEIGHT
+    k = np.full(len(centres), 0.5 * DRAG_COEFFICIENT * frontal_density * share)
+    radii, segment = np.full(len(centres), radius), np.zeros(len(centres), dtype=np.int64)
+    px = np.arange(X_CANOPY + CANOPY_LENGTH / 2, X_CANOPY + CANOPY_LENGTH, CELL)
+    py = np.arange(CELL / 2, WIDTH, CELL)
+    pz = np.arange(CELL / 2, 1.5 * HEIGHT, CELL)
+    grid = np.stack(np.meshgrid(px, py, pz, indexing="ij"), -1).reshape(-1, 3)
+    t, samples = 0.0, []
+    for step in range(steps):
+        dt = flip.cfl_dt(1.0)
+        flip.couple(centres, radii, segment, k, np.zeros((1, 3)), dt, True, 1, 1.225)
+        flip.step(dt, t)
+        t += dt
+        if step >= steps // 2:
+            u = flip.grid_velocity(grid)[:, 0].reshape(px.size, py.size, pz.size)
+            samples.append(u.mean(axis=(0, 1)))
+    u = np.mean(samples, axis=0)
+    u_h = float(np.interp(HEIGHT, pz, u))
+    return pz / HEIGHT, u / u_h, u_h
+
+
+def attenuation_coefficient(z, u):
+    """Least-squares a of ln(u / u_h) = a (z / h - 1) over the upper canopy, 0.5 < z/h < 1."""
+    upper = (z > 0.5) & (z < 1.0)
+    zz = z[upper] - 1.0
+    return float(np.sum(zz * np.log(u[upper])) / np.sum(zz * zz))
+
+
+def reference_band():
+    return tuple(DRAG_COEFFICIENT * LAI / (2 * b**2) for b in BETA_BAND[::-1])
+
+
+@pytest.mark.slow
+def test_upper_canopy_profile_against_harman_finnigan():
+    z, u, _ = canopy_profile()
+    a = attenuation_coefficient(z, u)
+    low, high = reference_band()
+    assert low <= a <= high, f"a = {a:.2f}, reference {low:.2f}-{high:.2f}"

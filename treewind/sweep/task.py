@@ -1,0 +1,126 @@
+"""One run of a sweep, as a Dask task: simulate, analyze, summarise (`treewind sweep`).
+
+Runs in a worker process, anywhere the run folder is visible (a shared filesystem on
+a multi-machine cluster). Everything it needs travels in one plain dict, and
+everything it returns is a plain dict, so any scheduler can carry them. It never
+raises for a failing run: the error is returned (and the traceback written to
+<run>/error.txt), so one bad run does not stop the sweep.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+import traceback
+from pathlib import Path
+
+#: The run's folder holds these when it is done.
+DONE_FILES = ("run.json", "analysis/stats.json")
+
+
+def run_state(run_dir: Path) -> str:
+    """'complete' (simulated and analysed), 'partial' (a run to resume), or 'missing'."""
+    info_path = run_dir / "run.json"
+    if not info_path.is_file():
+        return "missing"
+    try:
+        info = json.loads(info_path.read_text())
+    except (OSError, ValueError):
+        return "missing"
+    if info.get("status") == "complete" and (run_dir / "analysis" / "stats.json").is_file():
+        return "complete"
+    return "partial" if (run_dir / "config.resolved.yaml").is_file() else "missing"
+
+
+def run_task(task: dict) -> dict:
+    """Simulate and analyze one run; return its record.
+
+    task: name, dir (absolute), config_text, base_dir, analyze {start, end, select},
+    numba_threads. Returns {name, status 'complete' | 'failed', error, seconds,
+    frames, resumed, summary (flat dict of the run's analysis), worker,
+    worker_peak_rss_mib}.
+    """
+    started = time.perf_counter()
+    run_dir = Path(task["dir"])
+    record = {"name": task["name"], "status": "failed", "error": None, "resumed": False}
+    try:
+        import numba
+
+        threads = max(1, min(int(task.get("numba_threads") or 1), numba.config.NUMBA_NUM_THREADS))
+        numba.set_num_threads(threads)
+        record["numba_threads"] = threads
+        from treewind.config import dump_resolved
+        from treewind.simulation import Simulation
+        from treewind.sweep.spec import validate_run
+
+        config = validate_run(task["config_text"], run_dir / "config.yaml", Path(task["base_dir"]))
+        resolved = run_dir / "config.resolved.yaml"
+        resume = (
+            run_state(run_dir) == "partial"
+            and resolved.is_file()
+            and resolved.read_text() == dump_resolved(config)
+        )
+        if not resume:
+            _clear(run_dir)
+        record["resumed"] = resume
+        sim = Simulation(config, run_dir)
+        record["frames"] = sim.run(resume=resume)
+        from treewind.analysis.report import analyze
+
+        options = task.get("analyze") or {}
+        report = analyze([str(run_dir)], run_dir / "analysis", **options)
+        record["summary"] = summarise(next(iter(report.values())))
+        record["status"] = "complete"
+        (run_dir / "error.txt").unlink(missing_ok=True)
+    except Exception as exc:  # a failing run is recorded; the sweep goes on
+        record["error"] = f"{type(exc).__name__}: {exc}".strip()
+        try:
+            run_dir.mkdir(parents=True, exist_ok=True)
+            (run_dir / "error.txt").write_text(traceback.format_exc())
+        except OSError:
+            pass
+    record["seconds"] = round(time.perf_counter() - started, 3)
+    try:
+        import resource  # the worker's peak so far (it may have run other runs before)
+
+        record["worker_peak_rss_mib"] = round(
+            resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1
+        )
+    except ImportError:  # not Unix
+        record["worker_peak_rss_mib"] = None
+    try:
+        from distributed import get_worker
+
+        record["worker"] = get_worker().address
+    except (ImportError, ValueError):
+        record["worker"] = None
+    return record
+
+
+def _clear(run_dir: Path) -> None:
+    """Remove what an earlier attempt of this run left (it is started again)."""
+    import shutil
+
+    for folder in ("cache", "exr", "exr_png", "gltf", "usd", "analysis"):
+        shutil.rmtree(run_dir / folder, ignore_errors=True)
+    for name in ("run.json", "config.resolved.yaml", "error.txt"):
+        (run_dir / name).unlink(missing_ok=True)
+
+
+def summarise(entry: dict) -> dict:
+    """One run's analysis (its stats.json entry) as a flat row: the median of each path
+    metric over all tracks, the mean over trees of each load, the stand's indices."""
+    row: dict = {"paths": entry.get("paths")}
+    for metric, stats in entry["metrics"]["all"].items():
+        row[f"{metric}_median"] = stats.get("median")
+    trees = entry.get("trees") or []
+    if trees:
+        for key in trees[0]:
+            if key in ("tree", "x_m", "y_m", "along_wind_m"):  # where, not how, it moved
+                continue
+            values = [t[key] for t in trees if isinstance(t.get(key), int | float)]
+            if values:
+                row[f"{key}_tree_mean"] = sum(values) / len(values)
+    for key, value in (entry.get("stand") or {}).items():
+        row[key] = value
+    return row
