@@ -4,7 +4,7 @@
 # slices show it:
 #   treewind simulate configs/large_tree_gust.yaml
 #   treewind slices out/large_tree_gust
-# About 5 minutes on 2 cores. SI units.
+# About 3 minutes on 2 cores (160 frames). SI units.
 
 seed: 0
 

@@ -3,7 +3,7 @@
 # run simulated and analysed as one Dask task on a LocalCluster of this machine's
 # cores. Writes out/sweep_example/sweep.json (the index), sweep.csv (one row per run:
 # parameters, status, analysis summary) and runs/run-NNNN/.
-# About a minute on 2 cores (266 runs/hour). --resume continues an interrupted sweep.
+# About a minute on 2 cores (266-294 runs/hour). --resume continues an interrupted sweep.
 
 base: demo.yaml              # the run config every run starts from (relative to here)
 

@@ -3,7 +3,7 @@
 # made by the tree: it appears in the wake and is carried downstream (thesis Fig. 4.5).
 #   treewind simulate configs/tke_wake.yaml
 #   treewind slices out/tke_wake --name xz_center
-# About 1.5 minutes on 2 cores. SI units.
+# About 5 minutes on 2 cores (96 frames). SI units.
 
 seed: 0
 

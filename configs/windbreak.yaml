@@ -5,7 +5,7 @@
 # reads its time average at half the tree height (the last 8 s) against them:
 #   treewind simulate configs/windbreak.yaml
 #   treewind slices out/windbreak
-# About 12 minutes on 2 cores. SI units.
+# About 30 minutes on 2 cores (576 frames, measured beside another job). SI units.
 
 seed: 0
 

@@ -213,3 +213,27 @@ def test_resume_after_the_sweep_is_killed(tmp_path):
     # without --resume an existing sweep is not overwritten
     fresh = CliRunner().invoke(cli, ["sweep", str(path), "-o", str(out)])
     assert fresh.exit_code == 2 and "--resume" in fresh.output
+
+
+def test_a_sweep_on_an_existing_scheduler(tmp_path):
+    """--scheduler: the runs go to a cluster this process did not start (here a
+    LocalCluster standing in for a remote one); its workers write the same folders."""
+    import logging
+
+    from distributed import LocalCluster
+
+    path = write_sweep(tmp_path, "  wind.event[0].speed: [3.0, 5.0]")
+    with LocalCluster(n_workers=1, threads_per_worker=2, silence_logs=logging.ERROR) as cluster:
+        result = CliRunner().invoke(
+            cli, ["sweep", str(path), "-o", str(tmp_path / "out"), "--scheduler",
+                  cluster.scheduler_address],
+        )  # fmt: skip
+        workers = set(cluster.scheduler_info["workers"])
+    assert result.exit_code == 0, result.output
+    assert f"2 runs on {cluster.scheduler_address}" in result.output
+    index = json.loads((tmp_path / "out" / "sweep.json").read_text())
+    assert index["counts"] == {"complete": 2} and index["scheduler"] == cluster.scheduler_address
+    assert {r["worker"] for r in index["runs"]} <= workers
+    bad = CliRunner().invoke(cli, ["sweep", str(path), "-o", str(tmp_path / "o2"),
+                                   "--scheduler", "tcp://127.0.0.1:9", "--resume"])  # fmt: skip
+    assert bad.exit_code == 2 and "Traceback" not in bad.output

@@ -287,30 +287,33 @@ def _connect(scheduler, workers, threads_per_run):
             raise SweepError(f"cannot reach the Dask scheduler at {scheduler} ({exc}).") from None
         return client, None, threads_per_run or 1
     n_workers, threads = local_layout(workers, threads_per_run)
-    try:
-        import bokeh  # noqa: F401  (the dashboard needs it)
-
-        dashboard_address = ":0"
-    except ImportError:
-        dashboard_address = None
     # a run that kills its worker (out of memory) is not worth three more tries
     with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
         cluster = LocalCluster(
             n_workers=n_workers,
             threads_per_worker=1,
             processes=True,
-            dashboard_address=dashboard_address,
+            dashboard_address=":0",  # any free port: two sweeps may run side by side
             silence_logs=logging.ERROR,
         )
     return Client(cluster), cluster, threads
 
 
+def _has_bokeh() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("bokeh") is not None
+
+
 def _dashboard(client) -> str | None:
+    """The dashboard's address, if the scheduler serves one: its HTTP server always
+    runs, but the dashboard pages need bokeh where the scheduler runs."""
     try:
-        services = client.scheduler_info().get("services", {})
-    except Exception:
+        if "dashboard" not in client.scheduler_info().get("services", {}):
+            return None
+        return client.dashboard_link if client.run_on_scheduler(_has_bokeh) else None
+    except Exception:  # an old or locked-down scheduler: no address to show
         return None
-    return client.dashboard_link if "dashboard" in services else None
 
 
 def _execute(client, sweep, records, todo, threads, scheduler, report) -> None:

@@ -10,12 +10,14 @@ raises for a failing run: the error is returned (and the traceback written to
 from __future__ import annotations
 
 import json
+import threading
 import time
 import traceback
 from pathlib import Path
 
-#: The run's folder holds these when it is done.
-DONE_FILES = ("run.json", "analysis/stats.json")
+#: One analysis at a time per process: matplotlib's text layout is not thread-safe, and
+#: a worker with several threads runs several tasks in one process.
+_PLOTTING = threading.Lock()
 
 
 def run_state(run_dir: Path) -> str:
@@ -46,6 +48,10 @@ def run_task(task: dict) -> dict:
     try:
         import numba
 
+        if _worker_threads() > 1:
+            # several runs in one process launch parallel kernels at once: only the omp
+            # and tbb layers allow that (numba's own workqueue would abort the process)
+            numba.config.THREADING_LAYER = "threadsafe"
         threads = max(1, min(int(task.get("numba_threads") or 1), numba.config.NUMBA_NUM_THREADS))
         numba.set_num_threads(threads)
         record["numba_threads"] = threads
@@ -68,7 +74,8 @@ def run_task(task: dict) -> dict:
         from treewind.analysis.report import analyze
 
         options = task.get("analyze") or {}
-        report = analyze([str(run_dir)], run_dir / "analysis", **options)
+        with _PLOTTING:
+            report = analyze([str(run_dir)], run_dir / "analysis", **options)
         record["summary"] = summarise(next(iter(report.values())))
         record["status"] = "complete"
         (run_dir / "error.txt").unlink(missing_ok=True)
@@ -95,6 +102,16 @@ def run_task(task: dict) -> dict:
     except (ImportError, ValueError):
         record["worker"] = None
     return record
+
+
+def _worker_threads() -> int:
+    """Threads of the Dask worker running this task (1 outside a worker)."""
+    try:
+        from distributed import get_worker
+
+        return int(get_worker().state.nthreads)
+    except (ImportError, ValueError, AttributeError):
+        return 1
 
 
 def _clear(run_dir: Path) -> None:
