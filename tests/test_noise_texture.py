@@ -52,18 +52,24 @@ def test_no_power_outside_the_band(texture):
         assert power[outside].sum() <= 1e-10 * power.sum()
 
 
-@pytest.mark.parametrize("kappa", [1.0, 5.0])
-def test_radial_density_has_the_secant_slope(kappa):
-    """Fitted log-log slope of the 2D radial density over the band equals the secant
-    slope of P_v, -(5/3) ln((1+x2)/(1+x1)) / ln(f2/f1), within +-0.05 [VALIDATION.md]."""
-    params = NoiseParameters(**{**DEFAULT.__dict__, "kappa": kappa})
-    tex = build_noise_texture(params)
+def band_spectrum(params, tex):
+    """(f, density): the texture's radial 2D spectral density in 15 log bins over the
+    band, before normalisation (times raw_rms), averaged over the three components."""
     edges = np.geomspace(params.min_freq, params.max_freq, 16)
     density = np.zeros(len(edges) - 1)
     for c in range(3):
         raw = tex.velocity[:, :, c].astype(np.float64) * tex.raw_rms[c]
         f, d = radial_spectral_density(raw, params.fps, edges)
         density += d / 3.0
+    return f, density
+
+
+@pytest.mark.parametrize("kappa", [1.0, 5.0])
+def test_radial_density_has_the_secant_slope(kappa):
+    """Fitted log-log slope of the 2D radial density over the band equals the secant
+    slope of P_v, -(5/3) ln((1+x2)/(1+x1)) / ln(f2/f1), within +-0.05 [VALIDATION.md]."""
+    params = NoiseParameters(**{**DEFAULT.__dict__, "kappa": kappa})
+    f, density = band_spectrum(params, build_noise_texture(params))
     slope = np.polyfit(np.log(f), np.log(density), 1)[0]
     assert slope == pytest.approx(secant_slope(params), abs=0.05)
 

@@ -56,23 +56,19 @@ def row(quantity, value, reference, source, passed, plot=None, fmt="{:.4g}"):
 
 
 def noise_spectrum():
+    from test_noise_texture import band_spectrum
+
     from treewind.physics.noise import (
         NoiseParameters,
         band_variance,
         build_noise_texture,
-        radial_spectral_density,
         secant_slope,
         synthesize_complex_field,
     )
 
     params = NoiseParameters(size=512, fps=24.0, min_freq=1.6, max_freq=7.0, seed=0)
     tex = build_noise_texture(params)
-    edges = np.geomspace(params.min_freq, params.max_freq, 16)
-    density = np.zeros(len(edges) - 1)
-    for c in range(3):
-        raw = tex.velocity[:, :, c].astype(np.float64) * tex.raw_rms[c]
-        f, d = radial_spectral_density(raw, params.fps, edges)
-        density += d / 3.0
+    f, density = band_spectrum(params, tex)
     slope = np.polyfit(np.log(f), np.log(density), 1)[0]
     expected = secant_slope(params)
     variance = synthesize_complex_field(params).real.var(axis=(1, 2)).mean()
