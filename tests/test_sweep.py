@@ -213,6 +213,13 @@ def test_resume_after_the_sweep_is_killed(tmp_path):
     # without --resume an existing sweep is not overwritten
     fresh = CliRunner().invoke(cli, ["sweep", str(path), "-o", str(out)])
     assert fresh.exit_code == 2 and "--resume" in fresh.output
+    # a sweep edited into an invalid one is refused, and its runs' configs stay as they ran
+    ran = (out / "runs" / "run-0000" / "config.yaml").read_text()
+    path.write_text(path.read_text().replace("[3.0, 4.0, 5.0]", "[-3.0, 4.0, 5.0]"))
+    edited = CliRunner().invoke(cli, ["sweep", str(path), "-o", str(out), "--resume"])
+    assert edited.exit_code == 2 and "greater than or equal to 0" in edited.output
+    assert (out / "runs" / "run-0000" / "config.yaml").read_text() == ran
+    assert (out / "invalid" / "run-0000.yaml").is_file()
 
 
 def test_a_sweep_on_an_existing_scheduler(tmp_path):

@@ -20,6 +20,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -83,7 +84,9 @@ def prepare(spec_path: str | Path, output: str | Path | None = None) -> Sweep:
     for run in sweep.runs:
         text = run_config_text(run, spec, sweep.run_dir(run))
         sweep.texts.append(text)
-        path = sweep.run_dir(run) / "config.yaml"
+        # named in the errors; written only if invalid, apart from the run folders (a
+        # sweep being resumed keeps its runs' config.yaml as they ran)
+        path = sweep.output / "invalid" / f"{run.name}.yaml"
         try:
             validate_run(text, path, spec.base.parent)
         except ConfigError as exc:
@@ -98,8 +101,9 @@ def prepare(spec_path: str | Path, output: str | Path | None = None) -> Sweep:
         more = f"\n... and {len(problems) - 3} more runs" if len(problems) > 3 else ""
         raise SweepError(
             f"{spec_path}: {len(problems)} of {len(sweep.runs)} runs have an invalid config;"
-            f" nothing was run (their config.yaml files are written):\n{shown}{more}"
+            f" nothing was run (each is written to {sweep.output / 'invalid'}):\n{shown}{more}"
         )
+    shutil.rmtree(sweep.output / "invalid", ignore_errors=True)  # from an earlier try
     return sweep
 
 
