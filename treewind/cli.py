@@ -256,11 +256,10 @@ def simulate(config_file, out_dir, frames, resume, overwrite, dry_run):
     Example:
       treewind simulate configs/demo.yaml -o out/demo
     """
-    import shutil
     from pathlib import Path
 
     from treewind.config import load_config
-    from treewind.simulation import Simulation, SimulationError
+    from treewind.simulation import Simulation, SimulationError, remove_run_outputs
 
     config = load_config(config_file)
     if out_dir is not None:
@@ -302,10 +301,7 @@ def simulate(config_file, out_dir, frames, resume, overwrite, dry_run):
         click.echo(f"plan for {config_file} -> {out}\n{plan.describe()}")
         return
     if overwrite and existing:
-        for folder in ("cache", "exr", "exr_png", "gltf", "usd"):
-            shutil.rmtree(out / folder, ignore_errors=True)
-        for name in ("run.json", "config.resolved.yaml"):
-            (out / name).unlink(missing_ok=True)
+        remove_run_outputs(out)
     first = 1
     if resume:
         from treewind.io.cache import read_checkpoint

@@ -59,6 +59,22 @@ RUNAWAY_ANGLE = 0.9 * np.pi
 DRAG_STEP_LIMIT = 0.5
 
 
+#: What `treewind simulate` writes into a run folder (removed to start a run again).
+RUN_FOLDERS = ("cache", "exr", "exr_png", "gltf", "usd")
+RUN_FILES = ("run.json", "config.resolved.yaml")
+
+
+def remove_run_outputs(out_dir: str | Path) -> None:
+    """Delete a run folder's outputs (RUN_FOLDERS, RUN_FILES), leaving anything else."""
+    import shutil
+
+    out = Path(out_dir)
+    for folder in RUN_FOLDERS:
+        shutil.rmtree(out / folder, ignore_errors=True)
+    for name in RUN_FILES:
+        (out / name).unlink(missing_ok=True)
+
+
 class SimulationError(Exception):
     """The run stopped on a numerical failure; completed frames are kept."""
 

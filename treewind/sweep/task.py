@@ -118,10 +118,11 @@ def _clear(run_dir: Path) -> None:
     """Remove what an earlier attempt of this run left (it is started again)."""
     import shutil
 
-    for folder in ("cache", "exr", "exr_png", "gltf", "usd", "analysis"):
-        shutil.rmtree(run_dir / folder, ignore_errors=True)
-    for name in ("run.json", "config.resolved.yaml", "error.txt"):
-        (run_dir / name).unlink(missing_ok=True)
+    from treewind.simulation import remove_run_outputs
+
+    remove_run_outputs(run_dir)
+    shutil.rmtree(run_dir / "analysis", ignore_errors=True)
+    (run_dir / "error.txt").unlink(missing_ok=True)
 
 
 def summarise(entry: dict) -> dict:
