@@ -154,7 +154,9 @@ def _stand() -> dict:
         "median_s": elapsed / frames,
         "min_s": elapsed / frames,
         "repeats": frames,
-        "rate": f"{elapsed / frames:.2f} s/frame (thesis: 4 s/frame in Houdini); per frame: "
+        "rate": f"{elapsed / frames:.2f} s/frame (issue 18's target <= 0.3 s at <= 2"
+        " substeps; the first release's bench: 1.51 s at 19 substeps; the thesis: 4 s in"
+        " Houdini); per frame: "
         + ", ".join(f"{k} {v:.2f} s" for k, v in per_frame.items())
         + "; inside the wind: "
         + ", ".join(f"{k} {v:.3f} s" for k, v in wind_stages.items()),

@@ -12,7 +12,7 @@ seed: 0                     # the one seed of the run; same config + seed = same
 time:
   fps: 24                   # output frames per second
   duration: 4.0             # s (or give `frames:` instead)
-  max_substeps: 8           # substeps per frame are chosen for the drag, up to this
+  max_substeps: 8           # substeps per frame: 20 a period of the first mode, up to this
 
 domain:                     # the box of the FLIP wind (used by wind.model: flip)
   size: [24.0, 12.0, 16.0]  # m: x downwind, y lateral, z up

@@ -1,6 +1,6 @@
-# treewind demo (`make demo`): one quaking aspen in the coarse FLIP wind, two-way coupled through
-# its proxy spheres [Selino 2011, §3, §3.3]: the crown slows the air and the air's lost
-# momentum is the drag on the branches. Sub-grid gusts: U = u + alpha sqrt(k) V with k
+# treewind demo (`make demo`): one quaking aspen in the coarse FLIP wind, two-way coupled on
+# its grid [Selino 2011, §3, §3.3]: the crown slows the air and the air's lost momentum
+# is the drag on the branches. Sub-grid gusts: U = u + alpha sqrt(k) V with k
 # from the tke budget [§3.1]: k-epsilon on the wind particles (the approaching wind
 # carries the surface layer's tke; the crown's shear adds more to its wake) and the
 # arboreal tke the segments hold. About 30 s on 2 cores:
@@ -13,7 +13,7 @@ seed: 0
 time:
   fps: 24
   duration: 3.0             # s
-  cfl: 1.0                  # particles move at most one cell per substep
+  cfl: 1.0                  # particles move at most one cell a wind step
   max_substeps: 8
 
 domain:
@@ -45,8 +45,6 @@ noise:
 
 coupling:
   two_way: true
-  proxy_radius_scale: 1.0   # sphere radius at least this x half a cell
-  permeability: 0.5         # 0.5: the physical drag; lower stops more air
 
 trees:
   - source: weberpenn

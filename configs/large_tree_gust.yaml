@@ -11,7 +11,7 @@ seed: 0
 time:
   fps: 24
   frames: 160
-  max_substeps: 16          # strong wind on light twigs
+  max_substeps: 8           # the wind's CFL needs 3 a frame at the gust
 
 domain:
   size: [48.0, 24.0, 28.0]  # m

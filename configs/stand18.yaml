@@ -13,7 +13,7 @@ time:
   fps: 24
   duration: 4.0
   cfl: 1.0
-  max_substeps: 20          # the drag on the lightest twigs at 15 m/s needs ~19
+  max_substeps: 4           # the wind's CFL needs 1 a frame; the implicit drag, none more
 
 domain:
   size: [96.0, 48.0, 32.0]  # m: x downwind, y across (periodic), z up

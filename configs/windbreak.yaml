@@ -12,7 +12,7 @@ seed: 0
 time:
   fps: 24
   duration: 24.0            # s: the wake takes ~18 s to cross the box
-  max_substeps: 16          # the drag on the lightest twigs needs ~14
+  max_substeps: 4           # the wind's CFL needs 2 a frame; the implicit drag, none more
 
 domain:
   size: [120.0, 8.0, 24.0]  # m: 8 m across (4 trees, periodic), 15 tree heights of wake

@@ -231,6 +231,7 @@ def twig_in_a_gale(model, steps=10_000):
     )
     h, k = 1 / 24, 2.0
     force = np.zeros((f.segment_count, 3))
+    jacobian = np.zeros((f.segment_count, 3, 3))  # explicit drag here: the solver's own test
     largest = 0.0
     for s in range(steps):
         mid = dyn.base + 0.5 * dyn.axis() * f.length[:, None]
@@ -249,6 +250,7 @@ def twig_in_a_gale(model, steps=10_000):
             0.0,
             5.0,
             force,
+            jacobian,
         )
         dyn.step(force, mid, h)
         largest = max(largest, float(np.abs(dyn.joint_velocity).max()))

@@ -1,25 +1,28 @@
 """The FLIP wind solver on its own [Zhu & Bridson 2005; Bridson 2015, ch. 5 and 7]:
 projection, free stream, a sheared inflow, particle counts, determinism.
-(The coupling with trees and `wind.model: flip` in `treewind simulate` come later.)"""
+A still porous block exchanged on the grid (`physics.exchange.StillPorousBody`) slows
+the flow inside it; the exchange itself is tested in test_exchange.py."""
 
 import numpy as np
 import pytest
 
 from treewind.kernels.pressure import apply_laplacian
 from treewind.parameters import default_flip_parameters
-from treewind.physics.coupling import exchange
+from treewind.physics.exchange import StillPorousBody
 from treewind.physics.flip import FlipWind
 from treewind.physics.wind import MeanWind, Profile
 
 U0 = 5.0
 
 
-def box(lateral="periodic", profile=None, size=(16.0, 8.0, 8.0), seed=1, **kw):
+def box(lateral="periodic", profile=None, size=(16.0, 8.0, 8.0), seed=1, body=None, **kw):
     wind = MeanWind([0.0], [U0], profile or Profile.uniform(), direction=0.0, gusts=None)
     params = default_flip_parameters(
         origin=(0.0, -size[1] / 2, 0.0), size=size, cell=1.0, lateral=lateral, seed=seed, **kw
     )
-    return FlipWind(params, wind)
+    if body is None:
+        return FlipWind(params, wind)
+    return FlipWind(params, wind, body.points, body.drag, two_way=True)
 
 
 def run(flip, steps, cfl=1.0):
@@ -105,63 +108,24 @@ def test_same_seed_same_particles():
     assert a.position.tobytes() != c.position.tobytes()
 
 
-def porous_block(flip, centre=(6.0, 0.0, 4.0), half=1.5, radius=0.6, k=1.0):
-    """A block of proxy spheres on a lattice: (centres, radii, segment, k) for 1 segment."""
-    axis = np.arange(-half, half + 1e-9, radius)
+def porous_block(centre=(6.0, 0.0, 4.0), half=1.5, rate=8.0, spacing=0.5):
+    """A still cube of foliage: drag points on a lattice, du/dt = -rate |u| u inside
+    (rate 1/m, the drag constant per unit volume: C_d A = 2 rate spacing^3 a point)."""
+    axis = np.arange(-half + spacing / 2, half, spacing)
     grid = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3)
-    centres = np.ascontiguousarray(grid + np.array(centre))
-    s = len(centres)
-    return centres, np.full(s, radius), np.zeros(s, dtype=np.int64), np.full(s, k)
-
-
-def test_porous_block_exchanges_momentum_equally():
-    """The momentum the particles lose in the block equals the force the block feels,
-    to round-off (one exchange, equal and opposite) [Selino 2011, §3.3]."""
-    flip = box()
-    centres, radii, seg, k = porous_block(flip)
-    before = flip.velocity.copy()
-    dt = 0.1
-    force, sampled, weight, _ = exchange(
-        flip, centres, radii, seg, k, np.zeros((1, 3)), dt, True, 1
-    )
-    mass = 1.225 * flip.h**3 / flip.params.particles_per_cell
-    lost = mass * (before - flip.velocity).sum(axis=0) / dt
-    np.testing.assert_allclose(force[0], lost, rtol=1e-12)
-    assert force[0, 0] > 0  # the wind pushes the block downwind
-    assert weight[0] > 0 and sampled[0, 0] == pytest.approx(U0)  # sampled before the drag
-
-
-def test_overlapping_spheres_add_their_drag_and_share_it():
-    """Overlapping proxies [Selino 2011, §3.3; issue 5: one drag per particle, from the
-    local frontal area density]: a particle inside two spheres takes one drag with the
-    sum of their k, so two coincident spheres of k act as one sphere of 2k, and the
-    momentum it loses goes to their segments in proportion to k (1 : 3 here)."""
-    centre = np.array([[6.0, 0.0, 4.0]])
-    drag = []
-    for centres, k, seg, segments in (
-        (centre, np.array([2.0]), np.array([0]), 1),
-        (np.repeat(centre, 2, axis=0), np.array([0.5, 1.5]), np.array([0, 1]), 2),
-    ):
-        flip = box(seed=3)
-        radii = np.full(len(centres), 1.5)
-        force = exchange(
-            flip, centres, radii, seg, k, np.zeros((segments, 3)), 0.1, True, segments
-        ).force
-        drag.append(force)
-    np.testing.assert_allclose(drag[1].sum(axis=0), drag[0][0], rtol=1e-12)
-    np.testing.assert_allclose(drag[1][1], 3.0 * drag[1][0], rtol=1e-12)
+    points = grid + np.array(centre)
+    return StillPorousBody(points, np.full(len(points), 2 * rate * spacing**3), 1.0)
 
 
 def test_porous_block_slows_the_flow_inside_and_keeps_mass():
     """With the block's drag every step, the flow slows inside it and speeds up around
     it, and the projected field stays divergence-free (mass is conserved)."""
-    flip = box(size=(16.0, 8.0, 8.0))
-    centres, radii, seg, k = porous_block(flip, k=2.0)
+    block = porous_block()
+    flip = box(size=(16.0, 8.0, 8.0), body=block)
     t = 0.0
     for _ in range(60):
         dt = flip.cfl_dt(1.0)
-        exchange(flip, centres, radii, seg, k, np.zeros((1, 3)), dt, True, 1)
-        flip.step(dt, t)
+        block.step(flip, t, dt)
         t += dt
     inside = flip.grid_velocity(np.array([[6.0, 0.0, 4.0]]))[0, 0]
     beside = flip.grid_velocity(np.array([[6.0, 3.5, 4.0]]))[0, 0]

@@ -1,4 +1,4 @@
-"""The static glTF export: mesh builders (tubes, leaf cards, proxy spheres, y-up
+"""The static glTF export: mesh builders (tubes, leaf cards, drag-point spheres, y-up
 conversion), the .glb written by `write_static_glb` as read back by pygltflib and trimesh,
 and the Khronos glTF validator's verdict on it."""
 
@@ -219,8 +219,8 @@ def test_z_up_to_y_up_is_a_proper_rotation():
 
 def test_glb_structure_read_back_by_pygltflib(tmp_path):
     tree = random_tree(leaves=30)
-    proxies = (np.array([[0.0, 0.0, 0.5], [0.2, 0.1, 1.0]]), np.array([0.3, 0.4]))
-    path = write_static_glb(tmp_path / "tree.glb", tree, proxies=proxies)
+    drag_points = (np.array([[0.0, 0.0, 0.5], [0.2, 0.1, 1.0]]), np.array([0.3, 0.4]))
+    path = write_static_glb(tmp_path / "tree.glb", tree, drag_points=drag_points)
     assert path == tmp_path / "tree.glb"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["tree.glb"]  # no temporaries
     gltf = pygltflib.GLTF2().load(str(path))
@@ -229,7 +229,7 @@ def test_glb_structure_read_back_by_pygltflib(tmp_path):
     (root,) = gltf.scenes[0].nodes
     assert gltf.nodes[root].mesh is None
     children = {gltf.nodes[c].name: gltf.nodes[c] for c in gltf.nodes[root].children}
-    assert set(children) == {"wood", "leaves", "proxies"}
+    assert set(children) == {"wood", "leaves", "drag_points"}
     for name, node in children.items():
         assert gltf.meshes[node.mesh].name == name
     materials = {
@@ -237,8 +237,8 @@ def test_glb_structure_read_back_by_pygltflib(tmp_path):
         for name, node in children.items()
     }
     assert materials["leaves"].doubleSided is True
-    assert materials["proxies"].alphaMode == "BLEND"
-    assert materials["proxies"].pbrMetallicRoughness.baseColorFactor[3] < 1.0
+    assert materials["drag_points"].alphaMode == "BLEND"
+    assert materials["drag_points"].pbrMetallicRoughness.baseColorFactor[3] < 1.0
     assert materials["wood"].alphaMode == "OPAQUE"
     # one buffer; views 4-byte aligned; vertex views strided, index views not
     assert len(gltf.buffers) == 1 and gltf.buffers[0].byteLength == len(gltf.binary_blob())
@@ -347,10 +347,10 @@ def assert_valid(path: Path) -> dict:
     return report
 
 
-def test_khronos_validator_accepts_tree_with_leaves_and_proxies(tmp_path):
+def test_khronos_validator_accepts_tree_with_leaves_and_drag_points(tmp_path):
     tree = random_tree(leaves=50)
-    proxies = (np.array([[0.0, 0.0, 0.5], [0.2, 0.1, 1.0]]), np.array([0.3, 0.4]))
-    report = assert_valid(write_static_glb(tmp_path / "tree.glb", tree, proxies=proxies))
+    drag_points = (np.array([[0.0, 0.0, 0.5], [0.2, 0.1, 1.0]]), np.array([0.3, 0.4]))
+    report = assert_valid(write_static_glb(tmp_path / "tree.glb", tree, drag_points=drag_points))
     assert report["info"]["generator"] == "treewind"
     assert report["info"]["drawCallCount"] == 3
     assert report["info"]["totalVertexCount"] == (

@@ -124,11 +124,12 @@ def test_nan_guard_names_frame_stage_and_segment(tmp_path, monkeypatch):
     original = sim.branches.step
     calls = {"n": 0}
 
-    def poisoned(force, point, dt):
-        original(force, point, dt)
+    def poisoned(force, point, dt, jacobian=None):
+        applied = original(force, point, dt, jacobian)
         calls["n"] += 1
         if calls["n"] == 3 * sim.steps.substeps:  # during frame 3
             sim.branches.joint_velocity[7, 1] = np.nan
+        return applied
 
     monkeypatch.setattr(sim.branches, "step", poisoned)
     with pytest.raises(SimulationError, match=r"frame 3, stage 'branch dynamics': segment 7"):
@@ -201,7 +202,7 @@ wind:
   event: [{{t: 0, speed: 8}}]
   prescribed_tke: {tke}
 noise: {{size: 64}}
-coupling: {{two_way: {two_way}, permeability: 0.2}}
+coupling: {{two_way: {two_way}}}
 trees:
   - source: weberpenn
     species: quaking_aspen

@@ -10,7 +10,7 @@ from scipy.integrate import solve_ivp
 
 from treewind.kernels.turbulence import advance_k_eps, k_eps_step
 from treewind.parameters import default_flip_parameters, default_tke_parameters
-from treewind.physics.coupling import exchange
+from treewind.physics.exchange import StillPorousBody
 from treewind.physics.flip import FlipWind
 from treewind.physics.particles import neighbour_means
 from treewind.physics.turbulence import ArborealTke, particle_strain
@@ -75,13 +75,15 @@ def test_the_step_is_stable_where_eps_over_k_is_large():
     assert np.isfinite(eps) and eps > 0
 
 
-def box(tke=None, size=(16.0, 8.0, 8.0), speed=5.0, seed=0):
+def box(tke=None, size=(16.0, 8.0, 8.0), speed=5.0, seed=0, body=None):
     wind = MeanWind([0.0], [speed], Profile.uniform(), direction=0.0, gusts=None)
     params = default_flip_parameters(
         origin=(0.0, -size[1] / 2, 0.0), size=size, cell=1.0, seed=seed,
         tke=tke or default_tke_parameters(),
     )  # fmt: skip
-    return FlipWind(params, wind)
+    if body is None:
+        return FlipWind(params, wind)
+    return FlipWind(params, wind, body.points, body.drag, two_way=True)
 
 
 def test_both_strain_methods_give_the_closed_form_production_on_a_linear_shear():
@@ -163,23 +165,22 @@ def test_arboreal_tke_replays_fig_3_4():
 
 def test_tke_appears_in_the_wake_of_a_porous_crown_not_upstream():
     """Selino 2011, Fig. 4.5 (and Fig. 3.5): in constant 10 m/s wind past a porous
-    crown (a ball of proxy spheres), the shear at its edges produces tke that the
+    crown (a ball of drag points, du/dt = -2 |u| u inside), the shear at its edges
+    produces tke that the
     particles carry downstream; upstream the particles stay at the floor. The mean k
     in the wake exceeds the upstream mean by orders of magnitude (the issue asks for
     the ratio; it is printed)."""
-    flip = box(size=(40.0, 16.0, 16.0), speed=10.0)
     centre = np.array([10.0, 0.0, 8.0])
-    axis = np.arange(-2.5, 2.51, 0.5)
+    spacing = 0.5
+    axis = np.arange(-2.5, 2.51, spacing)
     lattice = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3)
-    lattice = lattice[np.linalg.norm(lattice, axis=1) <= 2.5]
-    centres = np.ascontiguousarray(lattice + centre)
-    s = len(centres)
-    radii, seg, k = np.full(s, 0.6), np.zeros(s, dtype=np.int64), np.full(s, 0.3)
+    lattice = lattice[np.linalg.norm(lattice, axis=1) <= 2.5] + centre
+    crown = StillPorousBody(lattice, np.full(len(lattice), 2 * 2.0 * spacing**3), 1.0)
+    flip = box(size=(40.0, 16.0, 16.0), speed=10.0, body=crown)
     t = 0.0
     while t < 3.0:
         dt = flip.cfl_dt(1.0)
-        exchange(flip, centres, radii, seg, k, np.zeros((1, 3)), dt, True, 1)
-        flip.step(dt, t)
+        crown.step(flip, t, dt)
         t += dt
     x = flip.position[:, 0]
     lateral = np.linalg.norm(flip.position[:, 1:] - centre[1:], axis=1) < 3.5
@@ -247,8 +248,11 @@ def test_the_leeward_tree_is_driven_by_the_windward_trees_wake(tmp_path):
     """Uniform 8 m/s (no tke in the approaching wind): the windward crown's shear makes
     tke that its wake carries to the leeward tree, whose segments are then driven by
     far more tke than the windward tree's [Selino 2011, Figs. 3.5 and 4.5]. The cache
-    carries the driving tke per segment."""
-    run = _run(tmp_path, "wake", 36)
+    carries the driving tke per segment. The crowns are leafier than test_simulate's
+    (40 leaves of 0.25 m per stem): the first release's run took 4x their drag from the
+    air (coupling.permeability 0.2, removed with the proxy spheres), the grid exchange
+    takes the physical drag."""
+    run = _run(tmp_path, "wake", 36, **{"Leaves: 8": "Leaves: 40, LeafScale: 0.25"})
     tree = run.topology["segment_tree"]
     k = np.mean([run[n]["segment_tke"] for n in run.frame_numbers[12:]], axis=0)
     ratio = k[tree == 1].mean() / k[tree == 0].mean()
@@ -270,19 +274,15 @@ def _windowed_tortuosity(run, skip=24, window=24):
     return float(np.median(values))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="not reproduced since the damping is set at each tree's true lowest mode"
-    " (inverse iteration: 1.53 Hz for these trees, not the one-pass Rayleigh estimate's"
-    " 5.35 Hz): the stiffness-proportional damping then damps the twig modes the"
-    " synthesised noise drives 3.5x more, and the 1 s tortuosity with turbulence (13.2)"
-    " falls below the one without (14.0). It was 20.8 against 15.0.",
-)
 def test_tip_paths_are_more_tortuous_with_turbulence(tmp_path):
     """Thesis Fig. 4.3: in light constant wind (3 m/s) the branch-tip motion paths with
     synthesised turbulence are more tortuous than without. Log profile, so the
     approaching wind carries the surface layer's tke; the same run with
-    turbulence.enabled: false has no synthesis. Both numbers are printed."""
+    turbulence.enabled: false has no synthesis. Both numbers are printed: 13.2 with,
+    1.9 without since the exchange is on the grid (issue 18). With the first release's
+    proxy spheres the run without synthesis was as tortuous (14.0): the particle noise
+    of the sampled wind (a 40-50% standard deviation of each segment's force from one
+    wind step to the next) shook the tips like turbulence, and this test was an xfail."""
     log = "profile: {{type: log, roughness_length: 0.05, reference_height: 10}}"
     common = {"profile: {{type: uniform}}": log, "speed: 8": "speed: 3"}
     on = _run(tmp_path, "on", 96, **common)

@@ -20,8 +20,10 @@ def drag(
     cd_leaf=0.3,
     vogel=0.0,
     reference=5.0,
+    with_jacobian=False,
 ):
     out = np.empty((1, 3))
+    jacobian = np.empty((1, 3, 3))
     segment_drag(
         np.array([wind], float),
         np.array([velocity], float),
@@ -36,8 +38,37 @@ def drag(
         vogel,
         reference,
         out,
+        jacobian,
     )
-    return out[0]
+    return (out[0], jacobian[0]) if with_jacobian else out[0]
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        dict(wind=(7.0, 1.0, -2.0), axis=(0.6, 0.0, 0.8)),  # wood, oblique
+        dict(wind=(3.0, -1.0, 0.5), radius=0.0, leaf_area=0.4),  # leaves below u_ref
+        dict(wind=(12.0, 4.0, 1.0), radius=0.0, leaf_area=0.4, vogel=-0.6),  # streamlined
+        dict(wind=(9.0, 2.0, 1.0), velocity=(1.0, -2.0, 0.5), leaf_area=0.2, vogel=-0.3),
+    ],
+)
+def test_drag_jacobian_is_the_derivative_and_a_damping(case):
+    """The implicit drag's J = dF/dw (kernels/drag.py) against central differences of F
+    in the relative velocity (step 1e-6 m/s: truncation ~1e-12, round-off ~1e-10 of
+    |F| ~ 10 N, so 1e-6 relative holds both), and symmetric positive semi-definite: the
+    damping -J it puts on the segment never adds energy."""
+    force, jac = drag(**case, with_jacobian=True)
+    wind = np.array(case["wind"], float)
+    fd = np.empty((3, 3))
+    for c in range(3):
+        step = np.zeros(3)
+        step[c] = 1e-6
+        plus = drag(**{**case, "wind": tuple(wind + step)})
+        minus = drag(**{**case, "wind": tuple(wind - step)})
+        fd[:, c] = (plus - minus) / 2e-6
+    np.testing.assert_allclose(jac, fd, rtol=1e-6, atol=1e-6 * np.abs(force).max())
+    np.testing.assert_allclose(jac, jac.T, atol=1e-12)
+    assert np.linalg.eigvalsh(jac).min() >= -1e-12
 
 
 def test_cylinder_in_cross_flow():

@@ -55,9 +55,12 @@ def make_plan(sim, frames: int | None = None) -> Plan:
     m, t = f.segment_count, f.tree_count
     frames = frames or sim.config.time.frame_count
     # bytes: a cache frame (the FRAME_KEYS), and the branches' working arrays
-    per_frame = m * (16 + 12 + 12 + 4 + 12) + len(sim.tips) * 12 + t * 56 + 64
+    per_frame = m * (16 + 12 + 12 + 4 + 12) + len(sim.tips) * 24 + t * 56 + 64
     memory = (
         m * (8 * (4 + 3 + 3 + 3 + 4) * 3 + 8 * (18 + 6 + 6 + 36 + 6 + 18 + 9 + 3 + 6) + 8 * 40)
+        # the implicit drag: jacobians (two: the substep's and the solver's zeros),
+        # applied forces and the wind step's impulse
+        + m * 8 * (9 + 9 + 3 + 3)
         + sim.noise.velocity.nbytes
     )
     steps = sim.steps

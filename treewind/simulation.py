@@ -10,12 +10,14 @@ complete frame and gives the same result, bit for bit, as an uninterrupted run.
 
 Two winds fill the same `Wind` contract (`treewind.physics.wind`):
 - `wind.model: prescribed`: the event times the profile, one way, with a constant tke;
-- `wind.model: flip`: the coarse FLIP wind, two-way coupled through the proxy spheres,
-  with the k-epsilon budget on its particles and the arboreal tke on the segments.
-Either way the segment feels U = u + alpha sqrt(k) V [Selino 2011, §3.2]; with two-way
-coupling the drag of the resolved wind u is the air's reaction (taken from it), the rest
-(the sub-grid part and the change of drag with the branch's motion between wind steps)
-the segment's own.
+- `wind.model: flip`: the coarse FLIP wind, two-way coupled on its grid
+  (`treewind.physics.exchange`), with the k-epsilon budget on its particles and the
+  arboreal tke on the segments.
+Either way the segment feels U = u + alpha sqrt(k) V [Selino 2011, §3.2], its drag
+implicit in its own motion. Two-way, a wind step samples u at its start, the branch
+substeps of the step follow, and the wind then steps with the mean of the forces they
+applied taken from the air: the air loses what the branches gain, the synthesised
+turbulence's extra drag included.
 """
 
 import time
@@ -40,8 +42,8 @@ from treewind.parameters import (
     tke_parameters,
 )
 from treewind.physics.branches import BranchDynamics, build_forest
-from treewind.physics.coupling import ProxyCoupling, clamped_permeability
-from treewind.physics.drag import SegmentDrag, drag_area
+from treewind.physics.drag import SegmentDrag
+from treewind.physics.exchange import DragPoints
 from treewind.physics.flip import FlipWind
 from treewind.physics.noise import NoiseSampler, build_noise_texture, synthesised_wind
 from treewind.physics.substeps import plan_substeps
@@ -55,12 +57,11 @@ __all__ = ["Simulation", "SimulationError"]
 
 
 class Coupled(NamedTuple):
-    """A wind step's exchange, shared by the substeps until the next wind step."""
+    """A wind step's exchange, shared by its substeps."""
 
     velocity: np.ndarray  #: (m, 3) m/s, the mean wind u at the segments
     tke: np.ndarray  #: (m,) m^2/s^2, the tke that drives each segment
-    reaction: np.ndarray | None  #: (m, 3) N, the air's force on each segment (two-way)
-    resolved: np.ndarray | None  #: (m, 3) N, the drag of u at the wind step (two-way)
+    impulse: np.ndarray  #: (m, 3) N s, what the substeps so far applied (two-way)
 
 
 class Simulation:
@@ -93,42 +94,32 @@ class Simulation:
         self.dt = 1.0 / (self.fps * self.steps.substeps)
 
     def _wind(self, gust_seed, flip_seed: int):
-        """The prescribed wind, or the FLIP wind with the trees' proxy spheres."""
+        """The prescribed wind, or the FLIP wind with the segments' drag points."""
         c = self.config
         mean = mean_wind(c, gust_seed)
         if c.wind.model == "prescribed":
             return PrescribedWind(mean, c.wind.prescribed_tke if c.turbulence.enabled else None)
         check_trees_in_domain(c, self.stand)
-        b = c.branches
-        proxies = ProxyCoupling.build(
-            self.forest,
-            self.stand.trees,
-            c.domain.cell,
-            c.coupling.proxy_radius_scale,
-            drag_area(self.forest, b.drag_coefficient, b.leaf_drag_coefficient),
-            c.coupling.permeability,
-        )
+        points = DragPoints(self.forest.length, c.domain.cell)
         tke = tke_parameters(c.turbulence) if c.turbulence.enabled else None
         params = flip_parameters(c, tke, flip_seed)
-        return FlipWind(params, mean, proxies, bool(c.coupling.two_way), self.clock)
+        two_way = bool(c.coupling.two_way)
+        return FlipWind(params, mean, points, self.drag, two_way, self.clock)
 
     def _plan_substeps(self):
-        """Substeps for the drag at peak wind, and FLIP steps for its CFL number."""
+        """Substeps for the branches' stiffness, and FLIP steps for its CFL number."""
         c = self.config
         peak = self.wind.peak_speed()
-        # the budget's k is not known ahead: plan for a turbulence intensity of 20% (the
-        # top of the range in and behind crowns), k = 3/2 (0.2 U)^2
-        tke = 1.5 * (0.2 * peak) ** 2 if self.wind.has_budget else c.wind.prescribed_tke
-        speed = peak + 3.0 * c.turbulence.alpha * np.sqrt(max(tke, 0.0))
-        rate = self.drag.relaxation_rate(speed)
         cfl_dt = None
         if c.wind.model == "flip":
-            if c.coupling.two_way:  # the air's drag is the physical one x (1 - phi) / phi
-                phi = clamped_permeability(c.coupling.permeability)
-                rate *= max(1.0, (1.0 - phi) / phi)
+            # the budget's k is not known ahead: plan for a turbulence intensity of 20%
+            # (the top of the range in and behind crowns), k = 3/2 (0.2 U)^2
+            tke = 1.5 * (0.2 * peak) ** 2 if self.wind.has_budget else 0.0
+            speed = peak + 3.0 * c.turbulence.alpha * np.sqrt(tke)
             # particles move at most time.cfl cells a wind step (1.5: speed-ups at obstacles)
             cfl_dt = c.time.cfl * c.domain.cell / max(1.5 * speed, 1e-6)
-        return plan_substeps(rate, self.fps, c.time.max_substeps, cfl_dt)
+        frequency = float(self.forest.first_frequency.max())
+        return plan_substeps(frequency, self.fps, c.time.max_substeps, cfl_dt)
 
     def plan(self, frames: int | None = None):
         return make_plan(self, frames)
@@ -159,42 +150,46 @@ class Simulation:
         for s in range(self.steps.substeps):
             t = (frame - 1) / self.fps + s * h
             coupled, force = self.substep(t, h, coupled if s % every else None)
+            if (s + 1) % every == 0:
+                # --- 2, 3. the wind's step, taking the branches' reaction from the air ---
+                dt = h * every
+                start = t + h - dt
+                reaction = coupled.impulse / dt if self.wind.two_way else None
+                self.wind.step(dt, start, reaction)
             np.maximum(peak, self.branches.base_bending(), out=peak)
-        return FrameLoads(drag=force, tke=coupled.tke, peak_base_moment=peak)
+        return FrameLoads(drag=force, wind=coupled.velocity, tke=coupled.tke, peak_base_moment=peak)
 
     def substep(self, t: float, h: float, coupled: Coupled | None):
-        """One substep of DESIGN §1, the stages in order. coupled: the last wind step's
-        exchange, or None to take a wind step now. Returns (coupled, drag (m, 3) N)."""
+        """One substep of DESIGN §1, the stages in order. coupled: this wind step's
+        exchange, or None to start a wind step now. Returns (coupled, the drag the
+        substep applied, (m, 3) N)."""
         clock, b = self.clock, self.branches
         segments = b.segments()
         clock.lap("kinematics")
         if coupled is None:
             dt = h * self.steps.every
-            # --- 1, 2, 5. the wind at the segments and, two-way, the branches' drag of
-            #     the resolved wind taken from the air; 6. the tke that drives them ---
-            sample, reaction = self.wind.exchange(segments, t, dt)
+            # --- 1, 2, 5. the wind at the segments (two-way: the air as the branches'
+            #     drag slows it over the wind step); 6. the tke that drives them ---
+            sample = self.wind.exchange(segments, t, dt)
             tke = sample.tke
             if self.arboreal is not None:
                 tke = self.arboreal.update(sample.tke, sample.eps, dt)
-            resolved = None if reaction is None else self.drag.force(sample.velocity, segments)
-            coupled = Coupled(sample.velocity, tke, reaction, resolved)
+            impulse = np.zeros((self.forest.segment_count, 3))
+            coupled = Coupled(sample.velocity, tke, impulse)
             clock.lap("coupling")
-            # --- 1, 3, 4. the wind's own step (the FLIP wind laps its stages) ---
-            self.wind.step(dt, t)
         # --- 7. synthesised wind U = u + alpha sqrt(k) V [Selino 2011, §3.2] ---
         wind = synthesised_wind(
             coupled.velocity, coupled.tke, self.noise_alpha, self.sampler, t * self.fps
         )
         clock.lap("noise")
-        # --- 8. drag on the moving segments (its resolved part is the air's reaction) ---
-        force = self.drag.force(wind, segments)
-        if coupled.reaction is not None:
-            force += coupled.reaction - coupled.resolved
+        # --- 8. drag on the moving segments, implicit in their motion ---
+        force, jacobian = self.drag.linearised(wind, segments)
         clock.lap("drag")
-        # --- 8. branch dynamics ---
-        b.step(force, segments.mid, h)
+        # --- 8. branch dynamics, returning what they take from the air (stage 2) ---
+        applied = b.step(force, segments.mid, h, jacobian)
+        np.add(coupled.impulse, h * applied, out=coupled.impulse)
         clock.lap("branches")
-        return coupled, force
+        return coupled, applied
 
     # --- the run ----------------------------------------------------------------------
     def callbacks(self, last: int) -> list[writers.Callback]:

@@ -142,11 +142,14 @@ class FrameLoads:
     frame, not checkpointed).
 
     drag:             (m, 3) float64, N, the force on each segment in the last substep
+    wind:             (m, 3) float64, m/s, the resolved wind at each segment in the last
+                      wind step (before the synthesised turbulence)
     tke:              (m,) float64, m^2/s^2, the tke that drove each segment
     peak_base_moment: (t,) float64, N m, the largest bending moment at each tree's base
     """
 
     drag: np.ndarray
+    wind: np.ndarray
     tke: np.ndarray
     peak_base_moment: np.ndarray
 

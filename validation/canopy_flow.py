@@ -11,9 +11,10 @@ L_c (L_c = 1 / (c_d a_f) the canopy drag length, a_f the frontal area density) t
 profile is u_h exp(beta (z - h) / l), i.e. a = c_d LAI / (2 beta^2), LAI = a_f h, with
 beta = u* / u_h about 0.3 across canopies (0.25-0.35 over their data sets).
 
-The canopy here: h = 4 m, LAI = 2, c_d = 0.2 (so a = 2.2 at beta = 0.3), filled with
-overlapping proxy spheres on a lattice (as the windbreak test), each carrying its share
-of the air's drag constant 1/2 c_d a_f [kernels/coupling.py]. The inflow is a log
+The canopy here: h = 4 m, LAI = 2, c_d = 0.2 (so a = 2.2 at beta = 0.3), its drag
+1/2 rho c_d a_f |u| u per unit volume carried by drag points on a lattice of spacing
+s = h/2, each with C_d A = c_d a_f s^3, exchanged on the grid as the trees are
+(`physics.exchange.StillPorousBody`). The inflow is a log
 profile over the canopy (z0 = 0.1 h, d = 2/3 h); the profile is read, time-averaged and
 averaged across the box, over the last 12 h of a 24 h long canopy.
 """
@@ -21,7 +22,7 @@ averaged across the box, over the last 12 h of a 24 h long canopy.
 import numpy as np
 
 from treewind.parameters import default_flip_parameters
-from treewind.physics.coupling import exchange
+from treewind.physics.exchange import StillPorousBody
 from treewind.physics.flip import FlipWind
 from treewind.physics.wind import MeanWind, Profile
 
@@ -45,19 +46,15 @@ def canopy_profile(steps=700, restoring_time=None):
         origin=(0.0, 0.0, 0.0), size=(length, WIDTH, TOP), cell=CELL, seed=0,
         restoring_time=restoring_time or np.inf, ground_drag=False,
     )  # fmt: skip
-    flip = FlipWind(params, wind)
     spacing = CELL / 2
     xs = np.arange(X_CANOPY + spacing / 2, X_CANOPY + CANOPY_LENGTH, spacing)
     ys = np.arange(spacing / 2, WIDTH, spacing)
     zs = np.arange(spacing / 2, HEIGHT, spacing)
-    centres = np.ascontiguousarray(
-        np.stack(np.meshgrid(xs, ys, zs, indexing="ij"), -1).reshape(-1, 3)
-    )
-    radius = 0.9 * spacing
-    share = spacing**3 / (4.0 / 3.0 * np.pi * radius**3)
+    centres = np.stack(np.meshgrid(xs, ys, zs, indexing="ij"), -1).reshape(-1, 3)
     frontal_density = LAI / HEIGHT
-    k = np.full(len(centres), 0.5 * DRAG_COEFFICIENT * frontal_density * share)
-    radii, segment = np.full(len(centres), radius), np.zeros(len(centres), dtype=np.int64)
+    area = np.full(len(centres), DRAG_COEFFICIENT * frontal_density * spacing**3)
+    canopy = StillPorousBody(centres, area, CELL)
+    flip = FlipWind(params, wind, canopy.points, canopy.drag, two_way=True)
     px = np.arange(X_CANOPY + CANOPY_LENGTH / 2, X_CANOPY + CANOPY_LENGTH, CELL)
     py = np.arange(CELL / 2, WIDTH, CELL)
     pz = np.arange(CELL / 2, 1.5 * HEIGHT, CELL)
@@ -65,8 +62,7 @@ def canopy_profile(steps=700, restoring_time=None):
     t, samples = 0.0, []
     for step in range(steps):
         dt = flip.cfl_dt(1.0)
-        exchange(flip, centres, radii, segment, k, np.zeros((1, 3)), dt, True, 1)
-        flip.step(dt, t)
+        canopy.step(flip, t, dt)
         t += dt
         if step >= steps // 2:
             u = flip.grid_velocity(grid)[:, 0].reshape(px.size, py.size, pz.size)

@@ -421,11 +421,36 @@ def stand_sheltering():
     run_dir = _simulated("stand18")
     report = analyze([str(run_dir)], run_dir / "analysis", start=2.0)
     stand = report["stand18"]["stand"]
+    ratio, speed, wind = stand_tip_speeds(run_dir)
     return [
         row("stand: leeward/windward crown-half tip motion (median)",
             stand["crown_sheltering_median"], "< 1", "Selino 2011 Fig. 4.2",
             stand["crown_sheltering_median"] < 1),
+        row(f"stand: 99.9th percentile tip speed (0.25 s means) / local mean wind"
+            f" ({speed:.2f} / {wind:.2f} m/s at that tip)", ratio, "< 1",
+            "a branch tip cannot outrun the wind that drives it (issue 18)", ratio < 1),
     ]  # fmt: skip
+
+
+def stand_tip_speeds(run_dir: Path, start: float = 1.0, window: float = 0.25):
+    """Every tip's speed averaged over `window` s (the displacement over the window over
+    its length), from `start` s on, against the tip's local mean wind speed (the time
+    mean of the resolved wind at the tip segment, `tip_wind` of the cache). Returns
+    (largest ratio at the 99.9th percentile of the ratios, that tip's speed, its wind)."""
+    from treewind.io.cache import open_run
+
+    run = open_run(run_dir)
+    fps = float(run.topology["fps"])
+    frames = [n for n in run.frame_numbers if n / fps >= start]
+    tips = np.stack([run[n]["tip_position"] for n in frames]).astype(np.float64)
+    wind = np.stack([run[n]["tip_wind"] for n in frames]).astype(np.float64)
+    lag = max(1, int(round(window * fps)))
+    speed = np.linalg.norm(tips[lag:] - tips[:-lag], axis=2) / (lag / fps)  # (w, k)
+    local = np.linalg.norm(wind.mean(axis=0), axis=1)  # (k,)
+    ratios = speed / local[None, :]
+    ratio = float(np.percentile(ratios, 99.9))
+    w, k = np.unravel_index(np.argmin(np.abs(ratios - ratio)), ratios.shape)
+    return ratio, float(speed[w, k]), float(local[k])
 
 
 FAST = (noise_spectrum, k_epsilon_decay, cantilever, demo_tree_frequency, windbreak)

@@ -1,5 +1,6 @@
-"""Validation case: the wake of a windbreak, a row of proxy spheres across the box in
-the FLIP wind, against field measurements of shelterbelts [VALIDATION.md, Windbreaks].
+"""Validation case: the wake of a windbreak, a porous belt across the box in the FLIP
+wind (exchanged on the grid as the trees are, `physics.exchange.StillPorousBody`),
+against field measurements of shelterbelts [VALIDATION.md, Windbreaks].
 `make validate` runs it (validation/run.py, `windbreak`: four rows, the bands below);
 it takes ~60 s, too long for every commit's test suite.
 
@@ -13,17 +14,16 @@ it takes ~60 s, too long for every commit's test suite.
 
 The belt: height H = 2 m, depth 1 m, filled with overlapping spheres on a lattice.
 Its resistance comes from its optical porosity beta through the thin-screen closure
-k_r = (1 - beta) / beta^2, a common form for perforated screens: the belt's drag
-constant is k = 1/2 k_r / depth (with permeability 0.5: the plain drag). A particle
-takes the sum of the k of the spheres containing it (kernels/coupling.py), so each
-sphere carries its share, k times lattice cell volume / sphere volume. The restorative
+k_r = (1 - beta) / beta^2, a common form for perforated screens: the belt's drag per
+unit volume is 1/2 rho (k_r / depth) |u| u, carried by drag points on a lattice of
+spacing s = h/2, each with C_d A = k_r s^3 / depth. The restorative
 force [Selino 2011, §3.4] relaxes the wake with a time scale of 6 s (about 15 H of travel at 5 m/s).
 """
 
 import numpy as np
 
 from treewind.parameters import default_flip_parameters
-from treewind.physics.coupling import exchange
+from treewind.physics.exchange import StillPorousBody
 from treewind.physics.flip import FlipWind
 from treewind.physics.wind import MeanWind, Profile
 
@@ -37,27 +37,20 @@ def wake(beta, steps=360):
     params = default_flip_parameters(
         origin=(0.0, -2.0, 0.0), size=(LENGTH, 4.0, 6 * H), cell=CELL, seed=0, restoring_time=6.0
     )
-    flip = FlipWind(params, wind)
     spacing = CELL / 2
     xs = np.arange(X_BELT + spacing / 2, X_BELT + DEPTH, spacing)
     ys = np.arange(-2.0 + spacing / 2, 2.0, spacing)
     zs = np.arange(spacing / 2, H, spacing)
     centres = np.stack(np.meshgrid(xs, ys, zs, indexing="ij"), -1).reshape(-1, 3)
-    s = len(centres)
     resistance = (1 - beta) / beta**2
-    radius = 0.9 * spacing
-    share = spacing**3 / (4.0 / 3.0 * np.pi * radius**3)
-    k = np.full(s, 0.5 * resistance / DEPTH * share)
-    radii, segment = np.full(s, radius), np.zeros(s, dtype=np.int64)
+    belt = StillPorousBody(centres, np.full(len(centres), resistance * spacing**3 / DEPTH), CELL)
+    flip = FlipWind(params, wind, belt.points, belt.drag, two_way=True)
     probe_x = np.arange(X_BELT + DEPTH, LENGTH, CELL)
     probes = np.column_stack([probe_x, np.zeros_like(probe_x), np.full_like(probe_x, H / 2)])
     t, samples = 0.0, []
     for step in range(steps):
         dt = flip.cfl_dt(1.0)
-        exchange(
-            flip, np.ascontiguousarray(centres), radii, segment, k, np.zeros((1, 3)), dt, True, 1
-        )
-        flip.step(dt, t)
+        belt.step(flip, t, dt)
         t += dt
         if step > steps // 2:
             samples.append(flip.grid_velocity(probes)[:, 0])

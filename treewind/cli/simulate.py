@@ -109,9 +109,11 @@ def simulate(config_file, out_dir, frames, resume, overwrite, dry_run):
     plan = sim.plan(frames)
     if plan.substeps_needed > plan.substeps:
         click.echo(
-            f"warning: the drag needs {plan.substeps_needed} substeps per frame to stay "
-            f"stable; time.max_substeps caps them at {plan.substeps}. Raise "
-            "time.max_substeps if the run stops on a runaway joint.",
+            f"warning: {plan.substeps_needed} substeps per frame are needed (the wind's CFL"
+            f" number, or 20 a period of the trees' first mode); time.max_substeps caps"
+            f" them at {plan.substeps}. Raise time.max_substeps: with fewer the wind"
+            " moves particles more than time.cfl cells a step, or the sway is less"
+            " accurate.",
             err=True,
         )
     if dry_run:

@@ -36,16 +36,17 @@ def _parse_params(pairs) -> dict:
     help="Write a static glTF 2.0 binary (.glb): tubes, leaf cards, y up.",
 )
 @click.option(
-    "--proxies",
+    "--drag-points",
     is_flag=True,
-    help="Add the proxy spheres to the .glb as a separate, see-through mesh.",
+    help="Add the drag points where the tree meets the wind grid (one per cell length of"
+    " segment) to the .glb as a separate, see-through mesh of spheres of a fifth of a cell.",
 )
 @click.option(
     "--cell",
     default=DomainConfig.model_fields["cell"].default,
     show_default=True,
     type=float,
-    help="Fluid cell size (m) the proxy spheres are made for.",
+    help="Wind cell size (m) the drag points are made for.",
 )
 @click.option(
     "-p",
@@ -63,7 +64,7 @@ def _parse_params(pairs) -> dict:
     f" {LeafRuleConfig.model_fields['per_metre'].default:g}, as trees[].leaves.per_metre).",
 )
 @reports_input_errors
-def tree(source, seed, stats, output, proxies, cell, params, leaves_per_metre):
+def tree(source, seed, stats, output, drag_points, cell, params, leaves_per_metre):
     """Build one tree from SOURCE, print its statistics and/or write it as glTF.
 
     SOURCE is a species preset name (quaking_aspen, black_tupelo, ca_black_oak,
@@ -74,7 +75,7 @@ def tree(source, seed, stats, output, proxies, cell, params, leaves_per_metre):
     \b
     Examples:
       treewind tree quaking_aspen --stats -o aspen.glb
-      treewind tree QSM.csv --stats -o qsm.glb --proxies --cell 0.25
+      treewind tree QSM.csv --stats -o qsm.glb --drag-points --cell 0.25
     """
     import dataclasses
 
@@ -105,21 +106,36 @@ def tree(source, seed, stats, output, proxies, cell, params, leaves_per_metre):
     if stats or not output:
         click.echo(_tree_stats(model, cell))
     if output:
+        import numpy as np
+
         from treewind.io.gltf_static import write_static_glb
-        from treewind.trees.measures import rest_pose
-        from treewind.trees.proxy import build_proxies
 
         spheres = None
-        if proxies:
-            proxy = build_proxies(model, cell=cell)
-            spheres = (proxy.centres(rest_pose(model)), proxy.radius)
-        write_static_glb(output, model, proxies=spheres)
+        if drag_points:
+            points = _drag_points(model, cell)
+            spheres = (points, np.full(len(points), cell / 5))
+        write_static_glb(output, model, drag_points=spheres)
         click.echo(f"wrote {output}", err=True)
+
+
+def _drag_points(model, cell: float):
+    """(P, 3) m: the tree's drag points at rest for wind cells of `cell` m
+    (`physics.exchange.DragPoints`)."""
+    import numpy as np
+
+    from treewind.physics.branches import Segments
+    from treewind.physics.exchange import DragPoints
+    from treewind.quaternion import rotate
+    from treewind.trees.measures import rest_pose
+
+    pose = rest_pose(model)
+    axis = rotate(pose.rotation, np.broadcast_to([0.0, 0.0, 1.0], pose.base.shape))
+    segments = Segments(pose.base, np.zeros_like(pose.base), axis, pose.base, pose.rotation)
+    return DragPoints(model.segment_length, cell).positions(segments)
 
 
 def _tree_stats(model, cell: float) -> str:
     from treewind.trees import measures
-    from treewind.trees.proxy import build_proxies
 
     pose = measures.rest_pose(model)
     front = measures.frontal_area(model, (1.0, 0.0, 0.0), pose)
@@ -143,7 +159,7 @@ def _tree_stats(model, cell: float) -> str:
             f"{measures.first_frequency_estimate(model, pose):.3f} Hz"
             " (uniform-cantilever estimate)",
         ),
-        (f"proxy spheres ({cell:g} m cells)", f"{build_proxies(model, cell=cell).count:,}"),
+        (f"drag points ({cell:g} m cells)", f"{len(_drag_points(model, cell)):,}"),
     ]
     width = max(len(k) for k, _ in rows)
     return "\n".join([f"tree: {model.name}"] + [f"  {k:<{width}}  {v}" for k, v in rows])

@@ -191,14 +191,26 @@ class BranchesConfig(StrictModel):
     material: MaterialConfig = Field(default_factory=MaterialConfig)
 
 
+#: Keys of the first release's proxy-sphere coupling, and why they went.
+REMOVED_COUPLING_KEYS = {
+    "proxy_radius_scale": "the exchange is on the wind grid, through drag points along"
+    " every segment (no proxy spheres)",
+    "permeability": "the air loses exactly the drag the branches gain (one drag law on"
+    " both sides); set branches.drag_coefficient or leaf_drag_coefficient to change it",
+}
+
+
 class CouplingConfig(StrictModel):
     two_way: bool | None = Field(
         None,
         description="Trees slow the wind; default on with wind.model flip, off with prescribed.",
     )
-    proxy_radius_scale: float = Field(
-        1.0, gt=0, description="Proxy sphere radius as a multiple of the cell."
-    )
-    permeability: float = Field(
-        0.5, ge=0, le=1, description="0: proxies stop the air; 1: no drag on it."
-    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _removed_keys(cls, values):
+        if isinstance(values, dict):
+            for key, why in REMOVED_COUPLING_KEYS.items():
+                if key in values:
+                    raise ValueError(f"coupling.{key} was removed: {why}. Delete the key.")
+        return values

@@ -61,6 +61,8 @@ FRAME_KEYS = {
     "segment_base": "(m, 3) float32, m: world base",
     "segment_tip": "(m, 3) float32, m: world tip",
     "tip_position": "(k, 3) float32, m: world positions of the tip segments' tips",
+    "tip_wind": "(k, 3) float32, m/s: the resolved wind at the tip segments (the"
+    " sheltered mean wind of the exchange, before the synthesised turbulence)",
     "segment_tke": "(m,) float32, m^2/s^2: tke driving each segment",
     "segment_drag": "(m, 3) float32, N: drag force on each segment",
     "base_moment": "(t, 3) float64, N m: load moment about each tree's base",

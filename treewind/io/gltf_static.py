@@ -3,11 +3,12 @@
 Layout: one scene holding one root node (named after the tree) whose children are the
 node "wood" (mesh "wood": the tubes of `tree_mesh.tube_mesh`, bark-brown PBR), the node
 "leaves" (mesh "leaves": the cards of `tree_mesh.leaf_mesh`, green, double-sided), when
-the tree has leaves, and the node "proxies" (mesh "proxies": icospheres, semi-transparent,
-alphaMode BLEND) when proxy spheres are given. Each primitive has POSITION (float32 VEC3,
-m, with min/max) and NORMAL (float32 VEC3) attributes and uint32 indices; every accessor
-has its own buffer view in the one binary buffer, 4-byte aligned, vertex views with
-byteStride 12 and target ARRAY_BUFFER, index views with target ELEMENT_ARRAY_BUFFER.
+the tree has leaves, and the node "drag_points" (mesh "drag_points": icospheres,
+semi-transparent, alphaMode BLEND) when the wind exchange's drag points are given. Each
+primitive has POSITION (float32 VEC3, m, with min/max) and NORMAL (float32 VEC3)
+attributes and uint32 indices; every accessor has its own buffer view in the one binary
+buffer, 4-byte aligned, vertex views with byteStride 12 and target ARRAY_BUFFER, index
+views with target ELEMENT_ARRAY_BUFFER.
 
 The simulation's world frame is z up; glTF is y up: every position and normal goes
 through `tree_mesh.z_up_to_y_up` here and nowhere else [DESIGN §6].
@@ -32,7 +33,7 @@ GENERATOR = "treewind"
 #: Linear-space base colours (r, g, b, alpha).
 WOOD_COLOR = (0.30, 0.19, 0.11, 1.0)
 LEAF_COLOR = (0.18, 0.42, 0.10, 1.0)
-PROXY_COLOR = (0.25, 0.55, 0.95, 0.25)
+DRAG_POINT_COLOR = (0.25, 0.55, 0.95, 0.25)
 
 _COMPONENT = {
     np.dtype(np.float32): pygltflib.FLOAT,
@@ -177,13 +178,13 @@ class GlbBuilder:
 def write_static_glb(
     path: str | os.PathLike,
     tree: TreeModel,
-    proxies: tuple[np.ndarray, np.ndarray] | None = None,
+    drag_points: tuple[np.ndarray, np.ndarray] | None = None,
     sides: int = 8,
 ) -> Path:
     """Write `tree` at rest to `path` as glTF 2.0 binary; return the path.
 
-    proxies: optional (centres (n, 3) m, radii (n,) m) in the world (z-up) frame, drawn
-    as icospheres in their own node and mesh "proxies"; none drawn when n == 0.
+    drag_points: optional (centres (n, 3) m, radii (n,) m) in the world (z-up) frame,
+    drawn as icospheres in their own node and mesh "drag_points"; none when n == 0.
     sides: vertices per tube ring (see `tube_mesh`).
     """
     pose = rest_pose(tree)
@@ -201,21 +202,20 @@ def write_static_glb(
             glb.add_node("leaves", glb.add_mesh("leaves", vertices, normals, faces, leaf))
         )
 
-    if proxies is not None:
-        centres, radii = proxies
+    if drag_points is not None:
+        centres, radii = drag_points
         centres = np.asarray(centres, dtype=np.float64).reshape(-1, 3)
         radii = np.asarray(radii, dtype=np.float64).reshape(-1)
         if len(radii) != len(centres):
             raise ValueError(
-                f"proxies: {len(centres)} centres but {len(radii)} radii; give one radius"
+                f"drag_points: {len(centres)} centres but {len(radii)} radii; give one radius"
                 " per centre"
             )
         if len(centres):
             vertices, normals, faces = sphere_mesh(centres, radii)
-            proxy = glb.add_material("proxy", PROXY_COLOR, roughness=1.0)
-            children.append(
-                glb.add_node("proxies", glb.add_mesh("proxies", vertices, normals, faces, proxy))
-            )
+            marker = glb.add_material("drag_point", DRAG_POINT_COLOR, roughness=1.0)
+            mesh = glb.add_mesh("drag_points", vertices, normals, faces, marker)
+            children.append(glb.add_node("drag_points", mesh))
 
     root = glb.add_node(tree.name, children=children)
     glb.gltf.scenes = [pygltflib.Scene(name=tree.name, nodes=[root])]

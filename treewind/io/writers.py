@@ -59,6 +59,7 @@ class CacheFrames(Callback):
             "segment_base": b.base.astype(np.float32),
             "segment_tip": tip.astype(np.float32),
             "tip_position": tip[sim.tips].astype(np.float32),
+            "tip_wind": loads.wind[sim.tips].astype(np.float32),
             "segment_tke": loads.tke.astype(np.float32),
             "segment_drag": loads.drag.astype(np.float32),
             "base_moment": b.base_load[:, :3].copy(),

@@ -68,6 +68,41 @@ def scratch_arrays(m: int) -> tuple:
 
 
 @njit(cache=True)
+def _add_point_damping(C, x0, x1, x2, scale, a_old, IA, pA, X, M):
+    """Add scale J^T C J to a body's spatial inertia IA (6, 6) and scale J^T C J a_old to
+    its bias force pA (6,): a damping C (3, 3) on the velocity of the point x, J = [-X  I],
+    X = [x]x. X and M are (3, 3) scratch."""
+    X[0, 0], X[0, 1], X[0, 2] = 0.0, -x2, x1
+    X[1, 0], X[1, 1], X[1, 2] = x2, 0.0, -x0
+    X[2, 0], X[2, 1], X[2, 2] = -x1, x0, 0.0
+    # M = X C (the top-right block; the bottom-left is its transpose -C X)
+    for r_ in range(3):
+        for s_ in range(3):
+            M[r_, s_] = X[r_, 0] * C[0, s_] + X[r_, 1] * C[1, s_] + X[r_, 2] * C[2, s_]
+    for r_ in range(3):
+        for s_ in range(3):
+            # top-left -X C X = -(X C) X
+            tl = -(M[r_, 0] * X[0, s_] + M[r_, 1] * X[1, s_] + M[r_, 2] * X[2, s_])
+            IA[r_, s_] += scale * tl
+            IA[r_, 3 + s_] += scale * M[r_, s_]
+            IA[3 + s_, r_] += scale * M[r_, s_]
+            IA[3 + r_, 3 + s_] += scale * C[r_, s_]
+    # y = C J a_old, J a_old = a_O + alpha x x; pA += scale [x x y; y]
+    c0, c1, c2 = kq.cross_parts(a_old[0], a_old[1], a_old[2], x0, x1, x2)
+    j0, j1, j2 = a_old[3] + c0, a_old[4] + c1, a_old[5] + c2
+    y0 = C[0, 0] * j0 + C[0, 1] * j1 + C[0, 2] * j2
+    y1 = C[1, 0] * j0 + C[1, 1] * j1 + C[1, 2] * j2
+    y2 = C[2, 0] * j0 + C[2, 1] * j1 + C[2, 2] * j2
+    m0, m1, m2 = kq.cross_parts(x0, x1, x2, y0, y1, y2)
+    pA[0] += scale * m0
+    pA[1] += scale * m1
+    pA[2] += scale * m2
+    pA[3] += scale * y0
+    pA[4] += scale * y1
+    pA[5] += scale * y2
+
+
+@njit(cache=True)
 def _tree_step(
     first,
     last,
@@ -84,6 +119,8 @@ def _tree_step(
     joint_accel,
     force,
     force_point,
+    drag_jacobian,
+    applied,
     torque,
     h,
     base_load,
@@ -99,9 +136,16 @@ def _tree_step(
 ):
     """One Newmark step of the ABA over segments first..last-1 (one tree, one root).
 
-    See `articulated_step`. S (m,6,3), v, c, pA, a (m,6), IA (m,6,6), U (m,6,3),
-    Dinv (m,3,3), u (m,3) are scratch. base_load (6,) is written: the load the tree puts
-    on the ground at its root, [moment about the root's base; force] (N m; N).
+    See `articulated_step`. The implicit drag: the force at the end of the step is
+    F = F0 - C (v' - v) at the force point, v' - v = (h/2) (a_p + a_p') by Newmark's rule
+    (a_p = J a the point's acceleration, J = [-[x]x  I] from the spatial acceleration
+    [alpha; a_O]), so (h/2) J^T C J joins the body's spatial inertia and
+    (h/2) J^T C J a_old its bias force. The old spatial accelerations are rebuilt from
+    the joint accelerations of the state (a_i = a_parent + S_i qdd_i, without the
+    velocity-product terms), so a resumed run takes the same steps. S (m,6,3), v, c, pA,
+    a (m,6), IA (m,6,6), U (m,6,3), Dinv (m,3,3), u (m,3) are scratch. base_load (6,) is
+    written: the load the tree puts on the ground at its root, [moment about the root's
+    base; force] (N m; N).
     Written with explicit loops: the 6x6 algebra of small matrices is faster this way
     than through BLAS calls.
     """
@@ -190,6 +234,17 @@ def _tree_step(
         pA[i, 3] = h0 - F0
         pA[i, 4] = h1 - F1
         pA[i, 5] = h2 - F2
+        # --- the implicit drag: old spatial acceleration, then (h/2) J^T C J ---
+        for row in range(6):
+            a[i, row] = (
+                (a[p, row] if p >= 0 else 0.0)
+                + S[i, row, 0] * joint_accel[i, 0]
+                + S[i, row, 1] * joint_accel[i, 1]
+                + S[i, row, 2] * joint_accel[i, 2]
+            )
+        C = drag_jacobian[i]
+        if C[0, 0] + C[1, 1] + C[2, 2] > 0.0:
+            _add_point_damping(C, fp0, fp1, fp2, 0.5 * h, a[i], IA[i], pA[i], X, D)
     # --- pass 2, leaves to root: articulated inertias, Newmark-implicit joints --------
     for i in range(last - 1, first - 1, -1):
         theta = kq.log(joint_rotation[i])
@@ -257,6 +312,7 @@ def _tree_step(
                     IA[p, row, col] += IA[i, row, col]
     # --- pass 3, root to leaves: accelerations, Newmark update ------------------------
     qdd = np.empty(3)
+    old6 = np.empty(6)
     for i in range(first, last):
         p = parent[i]
         for row in range(6):
@@ -269,9 +325,21 @@ def _tree_step(
         for d in range(3):
             qdd[d] = Dinv[i, d, 0] * vj[0] + Dinv[i, d, 1] * vj[1] + Dinv[i, d, 2] * vj[2]
         for row in range(6):
+            old6[row] = a[i, row]
             a[i, row] = (
                 tmp6[row] + S[i, row, 0] * qdd[0] + S[i, row, 1] * qdd[1] + S[i, row, 2] * qdd[2]
             )
+        # the drag the step used: F0 - (h/2) C (J a_old + J a_new)
+        x0, x1, x2 = force_point[i, 0], force_point[i, 1], force_point[i, 2]
+        s0, s1, s2 = kq.cross_parts(
+            old6[0] + a[i, 0], old6[1] + a[i, 1], old6[2] + a[i, 2], x0, x1, x2
+        )
+        j0 = old6[3] + a[i, 3] + s0
+        j1 = old6[4] + a[i, 4] + s1
+        j2 = old6[5] + a[i, 5] + s2
+        C = drag_jacobian[i]
+        for d in range(3):
+            applied[i, d] = force[i, d] - 0.5 * h * (C[d, 0] * j0 + C[d, 1] * j1 + C[d, 2] * j2)
         if p < 0:
             # load on the ground = -(spatial force the joint applies to the tree), with
             # the articulated inertia of the whole tree at its root: f = IA a + pA
@@ -315,6 +383,8 @@ def articulated_step(
     joint_accel,
     force,
     force_point,
+    drag_jacobian,
+    applied,
     torque,
     h,
     base,
@@ -340,6 +410,11 @@ def articulated_step(
     stiffness, damping: (m, 3) N m/rad and N m s/rad, per joint axis (x, y bend; z twist)
     joint_rotation (m, 4), joint_velocity (m, 3), joint_accel (m, 3): state, updated
     force:         (m, 3) N, world force on each segment, applied at force_point (m, 3) m
+    drag_jacobian: (m, 3, 3) N s/m, the derivative of each force with respect to the
+                   relative velocity of the air (`kernels.drag.segment_drag`): the force
+                   is implicit in the point's velocity, F0 - C (v' - v); zeros: explicit
+    applied:       (m, 3) N, written: the force each segment took over the step (what
+                   the air loses to it)
     torque:        (m, 3) N m, world pure torque on each segment
     base, rotation: (m, 3), (m, 4): in, the current pose (`posed_frames`); out, the new
     base_load:     (t, 6) written: per tree [moment about its base (N m); force (N)]
@@ -365,6 +440,8 @@ def articulated_step(
             joint_accel,
             force,
             force_point,
+            drag_jacobian,
+            applied,
             torque,
             h,
             base_load[j],
@@ -427,6 +504,8 @@ def independent_step(
     joint_velocity,
     force,
     force_point,
+    drag_jacobian,
+    applied,
     torque,
     h,
     base,
@@ -437,6 +516,11 @@ def independent_step(
     base_inertia: (m, 3) kg m^2, the segment's own inertia about its base (segment axes);
     other arrays as `articulated_step`. Each axis is integrated exactly over h with the
     torque of the step held constant; no load reaches the parent [Selino 2011, §3.4].
+    The implicit drag: F = F0 - C (v' - v) at the force point, whose velocity about
+    local axis d is omega_d t_d, t_d = e_d x (x - b): each axis gains the damping
+    c_d = t_d . C t_d and the torque c_d omega_d (the part of F0 it replaces); the
+    oscillator then stays exact and stable for any drag. applied: F0 - C sum_d
+    (omega_d' - omega_d) t_d.
     """
     posed_frames(parent, rest_offset, rest_rotation, joint_rotation, base, rotation)
     m = parent.shape[0]
@@ -449,13 +533,27 @@ def independent_step(
         tl = kq.rotate(qc, tw)
         theta = kq.log(joint_rotation[i])
         new_theta = np.empty(3)
+        C = drag_jacobian[i]
+        dv = np.zeros(3)
         for d in range(3):
+            e = np.zeros(3)
+            e[d] = 1.0
+            t = np.cross(kq.rotate(rotation[i], e), arm)
+            c_drag = 0.0
+            for r_ in range(3):
+                c_drag += t[r_] * (C[r_, 0] * t[0] + C[r_, 1] * t[1] + C[r_, 2] * t[2])
             inertia = base_inertia[i, d]
             omega = np.sqrt(stiffness[i, d] / inertia)
-            zeta = damping[i, d] / (2.0 * np.sqrt(stiffness[i, d] * inertia))
-            x, v = _oscillator(theta[d], joint_velocity[i, d], tl[d] / inertia, omega, zeta, h)
+            zeta = (damping[i, d] + c_drag) / (2.0 * np.sqrt(stiffness[i, d] * inertia))
+            w_old = joint_velocity[i, d]
+            accel = (tl[d] + c_drag * w_old) / inertia
+            x, v = _oscillator(theta[d], w_old, accel, omega, zeta, h)
             new_theta[d] = x
             joint_velocity[i, d] = v
+            for r_ in range(3):
+                dv[r_] += (v - w_old) * t[r_]
+        for r_ in range(3):
+            applied[i, r_] = force[i, r_] - (C[r_, 0] * dv[0] + C[r_, 1] * dv[1] + C[r_, 2] * dv[2])
         joint_rotation[i] = kq.exp(new_theta)
     posed_frames(parent, rest_offset, rest_rotation, joint_rotation, base, rotation)
 

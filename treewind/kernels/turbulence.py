@@ -30,7 +30,7 @@ with the virtual origin), so no per-particle record of k0, eps0 is needed.
 import numpy as np
 from numba import njit, prange
 
-from treewind.kernels.transfer import sample_face
+from treewind.kernels.transfer import sample_face, sample_face_pair
 
 
 @njit(cache=True, inline="always")
@@ -147,6 +147,19 @@ def sample_cells(field, position, origin, h, y_periodic, out):
         gy = (position[p, 1] - origin[1]) / h
         gz = (position[p, 2] - origin[2]) / h
         out[p] = sample_face(field, gx, gy, gz, 0.5, 0.5, 0.5, y_periodic)
+
+
+@njit(cache=True, parallel=True)
+def sample_cell_pairs(field, position, origin, h, y_periodic, out):
+    """`sample_cells` of a cell-centred pair of fields (nx, ny, nz, 2) (k and eps) at
+    each point, out (n, 2), the weights computed once."""
+    for p in prange(position.shape[0]):
+        gx = (position[p, 0] - origin[0]) / h
+        gy = (position[p, 1] - origin[1]) / h
+        gz = (position[p, 2] - origin[2]) / h
+        a, b = sample_face_pair(field[..., 0], field[..., 1], gx, gy, gz, 0.5, 0.5, 0.5, y_periodic)
+        out[p, 0] = a
+        out[p, 1] = b
 
 
 # --- strain from the particles (the thesis's method) ------------------------------------
@@ -315,3 +328,33 @@ def advance_arboreal(k_arb, eps_arb, k_sampled, eps_sampled, dt, n_arb, k_floor,
         if k_sampled[s] > k_arb[s]:
             k_arb[s] = k_sampled[s]
             eps_arb[s] = max(eps_sampled[s], eps_floor)
+
+
+# --- per-cell means of the particles' tke -------------------------------------------------
+
+
+@njit(cache=True)
+def cell_mean_tke(position, tke, origin, h, k_floor, eps_floor, out):
+    """Mean k and eps of the particles in each cell, out (nx, ny, nz, 2); the floors in
+    a cell without particles. Particles outside the box count in the nearest cell. One
+    serial pass (sums in particle order: the same bits at any thread count)."""
+    nx, ny, nz = out.shape[0], out.shape[1], out.shape[2]
+    count = np.zeros((nx, ny, nz))
+    out[:] = 0.0
+    for p in range(position.shape[0]):
+        i = min(max(int(np.floor((position[p, 0] - origin[0]) / h)), 0), nx - 1)
+        j = min(max(int(np.floor((position[p, 1] - origin[1]) / h)), 0), ny - 1)
+        k = min(max(int(np.floor((position[p, 2] - origin[2]) / h)), 0), nz - 1)
+        out[i, j, k, 0] += tke[p, 0]
+        out[i, j, k, 1] += tke[p, 1]
+        count[i, j, k] += 1.0
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                c = count[i, j, k]
+                if c > 0.0:
+                    out[i, j, k, 0] /= c
+                    out[i, j, k, 1] /= c
+                else:
+                    out[i, j, k, 0] = k_floor
+                    out[i, j, k, 1] = eps_floor

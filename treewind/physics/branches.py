@@ -325,6 +325,7 @@ class BranchDynamics:
         self.rotation = np.zeros((m, 4))
         self.base_load = np.zeros((forest.tree_count, 6))
         self._torque = np.zeros((m, 3))
+        self._no_jacobian = np.zeros((m, 3, 3))
         self._scratch = scratch_arrays(m) if model == "articulated" else None
         self.update_pose()
 
@@ -383,15 +384,30 @@ class BranchDynamics:
         """(m, 3) m, world tip of each segment."""
         return self.base + self.axis() * self.forest.length[:, None]
 
-    def step(self, force: np.ndarray, force_point: np.ndarray, dt: float) -> None:
-        """Advance by dt seconds under world forces (m, 3) N applied at points (m, 3) m.
+    def step(
+        self,
+        force: np.ndarray,
+        force_point: np.ndarray,
+        dt: float,
+        drag_jacobian: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Advance by dt seconds under world forces (m, 3) N applied at points (m, 3) m;
+        returns the forces the step applied, (m, 3) N.
 
-        The forces are held over the step (explicit): the caller keeps dt small enough
-        for the drag (`treewind.simulation` chooses the substeps).
+        drag_jacobian (m, 3, 3) N s/m, or None (explicit forces): the derivative of each
+        force with respect to the air's velocity relative to its point, which makes the
+        force implicit in the segment's own motion, F0 - C (v' - v) (the drag's
+        linearisation, `SegmentDrag.linearised`). The step is then stable for any drag,
+        and the substeps follow the branches' stiffness, not their drag. The returned
+        forces are F0 - C (v' - v): what the branches took from the air over dt.
         """
         f = self.forest
         force = np.ascontiguousarray(force, dtype=np.float64)
         force_point = np.ascontiguousarray(force_point, dtype=np.float64)
+        if drag_jacobian is None:
+            drag_jacobian = self._no_jacobian
+        drag_jacobian = np.ascontiguousarray(drag_jacobian, dtype=np.float64)
+        applied = np.empty_like(force)
         if self.model == "articulated":
             # the trees are the parallel blocks: a single tree has nothing to share
             trees_work = f.segment_count if f.tree_count > 1 else 0
@@ -411,6 +427,8 @@ class BranchDynamics:
                     self.joint_accel,
                     force,
                     force_point,
+                    drag_jacobian,
+                    applied,
                     self._torque,
                     float(dt),
                     self.base,
@@ -432,11 +450,14 @@ class BranchDynamics:
                     self.joint_velocity,
                     force,
                     force_point,
+                    drag_jacobian,
+                    applied,
                     self._torque,
                     float(dt),
                     self.base,
                     self.rotation,
                 )
+        return applied
 
     def _independent_base_load(self, force, force_point) -> None:
         f = self.forest

@@ -3,8 +3,9 @@
 F = 1/2 rho C_d A |U - v| (U - v) on every segment: the wood as a cylinder in cross
 flow (silhouette 2 r L, only the velocity normal to the segment drags), the leaves on
 their projected area (with, optionally, Vogel's streamlining of the crown above a
-reference speed). `drag_area` is the one place the segments' drag areas are computed:
-the proxy spheres' drag constant and the substep planning use it too.
+reference speed). `SegmentDrag.linearised` gives the drag and its derivative, which the
+branch solve (implicit drag) and the air's side of the exchange (`physics.exchange`)
+both use: one drag law on both sides.
 """
 
 from dataclasses import dataclass
@@ -29,13 +30,6 @@ class DragParameters:
     reference_speed: float  #: m/s, below which leaves keep their area
 
 
-def drag_area(forest, cd_wood: float, cd_leaf: float) -> np.ndarray:
-    """(m,) m^2: C_d A of each segment at rest, wood (2 r L, r the mean radius) plus its
-    leaves' projected area."""
-    r = 0.5 * (forest.radius_base + forest.radius_tip)
-    return cd_wood * 2 * r * forest.length + cd_leaf * LEAF_PROJECTION * forest.leaf_area
-
-
 class SegmentDrag:
     """The drag on every segment of a forest."""
 
@@ -47,8 +41,15 @@ class SegmentDrag:
     def force(self, wind: np.ndarray, segments) -> np.ndarray:
         """(m, 3) N: the drag of wind (m, 3) m/s on the segments (`Segments`: their
         axes and velocities)."""
+        return self.linearised(wind, segments)[0]
+
+    def linearised(self, wind: np.ndarray, segments) -> tuple[np.ndarray, np.ndarray]:
+        """The drag of wind (m, 3) m/s on the segments, (m, 3) N, and its derivative
+        with respect to the relative velocity wind - segment velocity, (m, 3, 3) N s/m:
+        the implicit drag's damping matrix (`kernels.drag.segment_drag`)."""
         f, p = self.forest, self.params
         out = np.empty((f.segment_count, 3))
+        jacobian = np.empty((f.segment_count, 3, 3))
         with threads_for("drag", f.segment_count):
             segment_drag(
                 wind,
@@ -64,12 +65,6 @@ class SegmentDrag:
                 p.vogel_exponent,
                 p.reference_speed,
                 out,
+                jacobian,
             )
-        return out
-
-    def relaxation_rate(self, speed: float) -> float:
-        """1/s: the largest rate rho C_d A U / m at which drag relaxes a segment's
-        velocity toward a wind of `speed` (the stiffness of explicit drag)."""
-        f = self.forest
-        area = drag_area(f, self.params.cd_wood, self.params.cd_leaf)
-        return float(np.max(AIR_DENSITY * area * speed / f.mass))
+        return out, jacobian

@@ -10,9 +10,10 @@ crowded ones; the inflow column refills this way).
 Boundaries: inflow at x = 0 with the event's profile, open outflow at x = L (p = 0),
 slip ground and sky (w = 0), lateral sides periodic or slip (v = 0).
 
-As a `Wind`, it exchanges with the segments through the proxy spheres
-(`treewind.physics.coupling`): in one pass over the particles, the wind each segment
-samples and, two-way, the drag the branches take from the air.
+As a `Wind`, it exchanges with the segments on the grid (`treewind.physics.exchange`):
+their drag points sample the faces (the air slowed implicitly by the branches' drag over
+the step, two-way), and the branches' reaction over the step is spread back to the same
+faces as a body force before the projection.
 """
 
 import json
@@ -31,10 +32,10 @@ from treewind.kernels.transfer import (
     sample_velocity,
     sort_into_cells,
 )
-from treewind.kernels.turbulence import sample_cells
-from treewind.physics.coupling import ProxyCoupling, exchange
+from treewind.kernels.turbulence import cell_mean_tke, sample_cell_pairs, sample_cells
+from treewind.physics.exchange import DragPoints, GridExchange, sheltered_faces
 from treewind.physics.grid_forces import ground_drag, restore
-from treewind.physics.particles import ParticleStore, cell_means, neighbour_means, thin_crowded
+from treewind.physics.particles import ParticleStore, neighbour_means, thin_crowded
 from treewind.physics.pressure import Projection
 from treewind.physics.turbulence import TkeParameters, advance_aeolian, inflow_tke
 from treewind.physics.wind import MeanWind, Wind, WindSample
@@ -72,24 +73,33 @@ class FlipWind(Wind):
     position (n, 3) m, velocity (n, 3) m/s: particles
     pressure (nx, ny, nz): the last projection's s = dt p / (rho h), warm start
 
-    mean_wind: the event's mean wind (the inflow); proxies: the trees' spheres (None: a
-    box without trees, sampled on the grid); two_way: the trees slow the air; clock:
-    where the step's stages are timed (shared with the frame loop).
+    mean_wind: the event's mean wind (the inflow); points: the segments' drag points
+    (None: a box without trees, sampled at the segments' mid-points); drag: the drag law
+    of the segments (`SegmentDrag` or `PorousDrag`: its `linearised`), needed when
+    two_way; two_way: the trees slow the air; clock: where the step's stages are timed
+    (shared with the frame loop).
+
+    momentum_lost: (3,) kg m/s, the free faces' momentum the exchange's body force has
+    taken from the air since the start (the branches' gain, `physics.exchange`).
     """
 
     def __init__(
         self,
         params: FlipParameters,
         mean_wind: MeanWind,
-        proxies: ProxyCoupling | None = None,
+        points: DragPoints | None = None,
+        drag=None,
         two_way: bool = False,
         clock: StageClock | None = None,
         t: float = 0.0,
     ):
         self.params = params
         self.mean_wind = mean_wind
-        self.proxies = proxies
+        self.points = points
+        self.drag = drag
         self.two_way = two_way
+        if two_way and (points is None or drag is None):
+            raise ValueError("a two-way FlipWind needs the segments' drag points and drag law")
         self.clock = clock if clock is not None else StageClock()
         self.has_budget = params.tke is not None
         h = params.cell
@@ -109,6 +119,9 @@ class FlipWind(Wind):
         faces = self.u.size + self.v.size + self.w.size
         self._p2g_private = np.zeros((P2G_CHUNKS, 2 * faces))
         self.projection = Projection(self.shape, self.y_periodic, params.pressure_rtol)
+        self.grid_exchange = GridExchange(self.origin, h, self.shape, self.y_periodic)
+        self._exchange_points = None  # the drag points of the current wind step
+        self.momentum_lost = np.zeros(3)
         self.rng = np.random.default_rng(params.seed)
         self._cell_z = self.origin[2] + (np.arange(nz) + 0.5) * h
         # fill the box: jittered particles with the inflow profile, and the grid from them
@@ -176,24 +189,15 @@ class FlipWind(Wind):
             fields["tke"] = tke
         self.particles.append(**fields)
 
-    def _cell_of_particles(self) -> np.ndarray:
-        """(n,) int64: each particle's flat cell (i ny + j) nz + k, clamped to the box."""
-        nx, ny, nz = self.shape
-        ijk = np.floor((self.position - self.origin) / self.h).astype(np.int64)
-        ijk = np.clip(ijk, 0, np.array(self.shape) - 1)
-        return (ijk[:, 0] * ny + ijk[:, 1]) * nz + ijk[:, 2]
-
     def cell_tke(self) -> np.ndarray:
         """(nx, ny, nz, 2): mean k and epsilon of the particles in each cell (the
-        floors in an empty cell), for slices and diagnostics."""
+        floors in an empty cell), for the segments' samples, slices and diagnostics."""
         p = self.params.tke
         if p is None:
             raise ValueError("this wind carries no tke (turbulence off)")
-        sums, counts = cell_means(self.tke, self._cell_of_particles(), self.shape)
-        floor = np.array([p.k_floor, p.eps_floor])
-        with np.errstate(invalid="ignore", divide="ignore"):
-            mean = sums / counts[..., None]
-        return np.where(counts[..., None] > 0, mean, floor)
+        out = np.empty(self.shape + (2,))
+        cell_mean_tke(self.position, self.tke, self.origin, self.h, p.k_floor, p.eps_floor, out)
+        return out
 
     def state(self) -> FlipState:
         """Everything a checkpoint needs to continue the wind bit for bit."""
@@ -345,28 +349,65 @@ class FlipWind(Wind):
             )
         return out
 
-    # --- as a Wind (stages 2 and 5 through the proxy spheres) ------------------------
-    def exchange(self, segments, t: float, dt: float) -> tuple[WindSample, np.ndarray | None]:
-        """In one pass over the particles: the mean wind, k and eps each segment samples
-        from the particles in its spheres, before the drag (the grid's velocity where a
-        segment's spheres hold none); and, two-way, the proxy drag on those particles over
-        dt, with the momentum the air lost to each segment per second, (m, 3) N."""
+    # --- as a Wind (stages 2 and 5 on the grid) ---------------------------------------
+    def exchange(self, segments, t: float, dt: float) -> WindSample:
+        """The mean wind, k and eps at each segment: the mean over its drag points of
+        the faces (and the cells' k and eps) by the exchange stencil. Two-way, the faces
+        are first slowed implicitly by the segments' drag over dt (step 1 of
+        `physics.exchange`); the points are kept for the reaction `step` spreads."""
         m = len(segments.mid)
-        if self.proxies is None:
-            return WindSample(self.grid_velocity(segments.mid), np.zeros(m), np.zeros(m)), None
-        p = self.proxies
-        centres = p.centres(segments.base, segments.rotation)
-        found = exchange(
-            self, centres, p.radius, p.segment, p.k, segments.velocity, dt, self.two_way, m
-        )
-        velocity = found.velocity
-        empty = found.weight <= 0.0
-        if empty.any():
-            velocity[empty] = self.grid_velocity(segments.mid[empty])
-        reaction = found.force if self.two_way else None
+        if self.points is None:
+            velocity = self.grid_velocity(segments.mid)
+            if not self.has_budget:
+                return WindSample(velocity, np.zeros(m), np.zeros(m))
+            tke = self._sample_tke(np.ascontiguousarray(segments.mid))
+            return WindSample(velocity, tke[:, 0], tke[:, 1])
+        points, ex = self.points, self.grid_exchange
+        at = points.positions(segments)
+        velocity = points.segment_mean(ex.sample(self.u, self.v, self.w, at))
+        if self.two_way:
+            force, jacobian = self.drag.linearised(velocity, segments)
+            rate = np.ascontiguousarray(np.diagonal(jacobian, axis1=1, axis2=2))
+            spread_force, spread_rate = ex.spread_pair(
+                at, points.per_point(force), points.per_point(rate)
+            )
+            sheltered = [
+                sheltered_faces(grid, g, r, dt, ex.cell_mass)
+                for grid, g, r in zip(
+                    (self.u, self.v, self.w), spread_force, spread_rate, strict=True
+                )
+            ]
+            velocity = points.segment_mean(ex.sample(*sheltered, at))
+            self._exchange_points = at
         if not self.has_budget:
-            return WindSample(velocity, np.zeros(m), np.zeros(m)), reaction
-        return WindSample(velocity, found.tke[:, 0], found.tke[:, 1]), reaction
+            return WindSample(velocity, np.zeros(m), np.zeros(m))
+        tke = points.segment_mean(self._sample_tke(at))
+        return WindSample(velocity, tke[:, 0], tke[:, 1])
+
+    def _sample_tke(self, points: np.ndarray) -> np.ndarray:
+        """(P, 2): the cells' mean k and eps at points (P, 3) m (trilinear between the
+        cell centres)."""
+        out = np.empty((len(points), 2))
+        with threads_for("sample_cells", len(points)):
+            sample_cell_pairs(self.cell_tke(), points, self.origin, self.h, self.y_periodic, out)
+        return out
+
+    def _apply_reaction(self, reaction: np.ndarray, dt: float) -> None:
+        """Step 3 of `physics.exchange`: the branches' reaction (m, 3) N over dt, spread
+        to the faces from the wind step's drag points and taken from the air."""
+        ex, at = self.grid_exchange, self._exchange_points
+        before = ex.momentum(self.u, self.v, self.w)
+        spread = ex.spread(at, self.points.per_point(reaction))
+        for grid, g in zip((self.u, self.v, self.w), spread, strict=True):
+            grid -= (dt / ex.cell_mass) * g
+        self._boundaries_v_periodic()
+        self.momentum_lost += before - ex.momentum(self.u, self.v, self.w)
+
+    def _boundaries_v_periodic(self) -> None:
+        """The periodic duplicate of v follows its face (the only boundary face the
+        exchange's stencil can change: it never touches a fixed one)."""
+        if self.y_periodic:
+            self.v[:, self.shape[1], :] = self.v[:, 0, :]
 
     def slice(self, points: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray, str]:
         tke = np.zeros((len(points), 2))
@@ -416,8 +457,10 @@ class FlipWind(Wind):
             empty = weight == 0.0
             grid[empty] = old[empty]
 
-    def step(self, dt: float, t: float) -> None:
-        """Advance the wind by dt seconds from time t (DESIGN §1 stage 3)."""
+    def step(self, dt: float, t: float, reaction: np.ndarray | None = None) -> None:
+        """Advance the wind by dt seconds from time t (DESIGN §1 stage 3); reaction
+        (m, 3) N: the mean force the branches took from the air over the step (two-way:
+        spread to the faces from the points of the step's `exchange`)."""
         clock = self.clock
         # --- particles to grid (faces without particles keep the last velocity) ---
         self._to_grid()
@@ -425,6 +468,13 @@ class FlipWind(Wind):
         # --- save the grid velocity for the FLIP difference ---
         saved = (self.u.copy(), self.v.copy(), self.w.copy())
         clock.lap("p2g")
+        # --- the branches' reaction (the exchange's body force) ---
+        if reaction is not None:
+            if self._exchange_points is None:
+                raise ValueError("a reaction needs the drag points of this step's exchange")
+            self._apply_reaction(reaction, dt)
+            self._exchange_points = None
+            clock.lap("coupling")
         # --- grid forces: restorative force, the ground's drag ---
         restore(self.u, self.inflow(self._cell_z, t)[:, 0], dt, self.params.restoring_time)
         if self.params.ground_drag:

@@ -3,15 +3,15 @@ and the prescribed (one-way) wind [DESIGN §1 stages 1-5].
 
 `Wind` is the contract both winds fill (as warp.sim's integrators fill
 `simulate(model, state_in, state_out, dt)`): the frame loop exchanges with it at the
-segments (their wind, and the branches' reaction taken from the air), steps it,
+segments (their wind), steps it (with the branches' reaction taken from the air),
 checkpoints it and slices it, and never asks which wind it is.
 
 - `PrescribedWind`: the mean speed at a reference height follows piecewise-linear
   event keys, plus gusts when configured; the vertical profile scales it with height
   (log-law, power-law or uniform); the direction is fixed; the tke is a constant. The
   one-way baseline of earlier spectral methods.
-- `treewind.physics.flip.FlipWind`: the coarse FLIP wind, two-way coupled through the
-  proxy spheres, with the k-epsilon budget on its particles.
+- `treewind.physics.flip.FlipWind`: the coarse FLIP wind, two-way coupled on its grid
+  (`treewind.physics.exchange`), with the k-epsilon budget on its particles.
 """
 
 import math
@@ -26,29 +26,32 @@ class WindSample(NamedTuple):
     """The wind the segments feel (stage 5): per segment, m of them."""
 
     velocity: np.ndarray  #: (m, 3) m/s, the mean (resolved) wind u
-    tke: np.ndarray  #: (m,) m^2/s^2, the wind's k there (NaN: a particle-free sphere)
-    eps: np.ndarray  #: (m,) m^2/s^3, its epsilon (NaN likewise)
+    tke: np.ndarray  #: (m,) m^2/s^2, the wind's k there
+    eps: np.ndarray  #: (m,) m^2/s^3, its epsilon (NaN: a wind without a budget's)
 
 
 class Wind(ABC):
     """What the frame loop asks of a wind [DESIGN §1].
 
     `segments` below is the branches' `Segments`: their mid-points, velocities, axes
-    and pose (for a wind that carries proxy spheres).
+    and pose.
     """
 
     #: the wind carries a k-epsilon budget: its samples' tke feeds the arboreal tke
     has_budget = False
+    #: the trees slow this wind: `step` takes the branches' reaction
+    two_way = False
 
     @abstractmethod
-    def exchange(self, segments, t: float, dt: float) -> tuple[WindSample, np.ndarray | None]:
-        """Stages 1, 2 and 5 at time t: the wind at every segment, and (two-way) the
-        branches' drag taken from the air over the next dt, the momentum rate the air
-        gives each segment, (m, 3) N; None for a one-way wind."""
+    def exchange(self, segments, t: float, dt: float) -> WindSample:
+        """Stages 1, 5 and 9 at time t: the wind at every segment for the wind step
+        from t to t + dt (two-way: the air as the branches' drag slows it over the
+        step)."""
 
-    def step(self, dt: float, t: float) -> None:
-        """Stages 1 and 3: advance from t to t + dt (a prescribed wind has nothing to
-        advance)."""
+    def step(self, dt: float, t: float, reaction: np.ndarray | None = None) -> None:
+        """Stages 1 to 3: advance from t to t + dt; reaction (m, 3) N, the mean
+        force the branches took from the air over the step since the last `exchange`
+        (two-way winds; a prescribed wind has nothing to advance)."""
         return None
 
     def state(self):
@@ -189,10 +192,10 @@ class PrescribedWind(Wind):
         self.mean = mean
         self.tke = tke
 
-    def exchange(self, segments, t: float, dt: float) -> tuple[WindSample, None]:
+    def exchange(self, segments, t: float, dt: float) -> WindSample:
         m = len(segments.mid)
         k = np.full(m, self.tke if self.tke is not None else 0.0)
-        return WindSample(self.mean.velocity(segments.mid, t), k, np.full(m, np.nan)), None
+        return WindSample(self.mean.velocity(segments.mid, t), k, np.full(m, np.nan))
 
     def slice(self, points: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray, str]:
         tke = np.zeros((len(points), 2))

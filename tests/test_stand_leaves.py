@@ -1,19 +1,16 @@
-"""Proxy spheres [Selino 2011, §3.3, Fig. 3.8], the leaf rule for leafless sources, stands,
-the TreeQSM text reader and tree scaling."""
+"""The leaf rule for leafless sources, stands, the TreeQSM text reader and tree scaling."""
 
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from treewind import quaternion as quat
 from treewind.errors import TreewindInputError
 from treewind.scene import default_leaves, default_wood
 from treewind.trees.builder import TreeBuilder
 from treewind.trees.leaves import add_leaves_by_rule
 from treewind.trees.load import TreeSpec, build_tree, scale_tree, spec_from_path
-from treewind.trees.measures import RestPose, height, rest_pose, total_leaf_area
-from treewind.trees.proxy import build_proxies
+from treewind.trees.measures import height, total_leaf_area
 from treewind.trees.qsm import TREEQSM_TXT_COLUMNS, read_qsm
 from treewind.trees.stand import grid_positions, jittered_grid_positions, tree_seeds
 
@@ -35,91 +32,6 @@ def leafy_tree(seed=0):
     radius = np.r_[0.065, np.full(24, 0.0065)]
     add_leaves_by_rule(builder, base, tip, radius, replace(default_leaves(), per_metre=30), seed)
     return builder.finalize(default_wood())
-
-
-def points_on_segments(tree, pose, per_segment=50, seed=0):
-    """Random points on the axis and on the surface of every segment: (segment, point)."""
-    rng = np.random.default_rng(seed)
-    seg = np.repeat(np.arange(tree.segment_count), per_segment)
-    t = rng.random(len(seg))
-    r = tree.segment_radius_base[seg] + t * (
-        tree.segment_radius_tip[seg] - tree.segment_radius_base[seg]
-    )
-    angle = rng.uniform(0, 2 * np.pi, len(seg))
-    on_surface = rng.random(len(seg)) < 0.5
-    local = np.column_stack(
-        [
-            np.where(on_surface, r * np.cos(angle), 0.0),
-            np.where(on_surface, r * np.sin(angle), 0.0),
-            t * tree.segment_length[seg],
-        ]
-    )
-    return seg, pose.base[seg] + quat.rotate(pose.rotation[seg], local)
-
-
-@pytest.mark.parametrize("cell,spacing", [(0.5, None), (0.25, 0.1), (1.6, 0.8)])
-def test_every_point_of_a_segment_is_in_one_of_its_spheres(cell, spacing):
-    tree = leafy_tree()
-    pose = rest_pose(tree)
-    proxies = build_proxies(tree, cell=cell, spacing=spacing)
-    centres = proxies.centres(pose)
-    seg, points = points_on_segments(tree, pose)
-    for s in range(tree.segment_count):
-        own = proxies.segment == s
-        d = np.linalg.norm(points[seg == s][:, None, :] - centres[own][None], axis=2)
-        inside = d <= proxies.radius[own][None] * (1 + 1e-12)
-        assert inside.any(axis=1).all(), f"segment {s}"
-
-
-def test_leaves_are_covered_by_their_segments_spheres():
-    tree = leafy_tree()
-    assert tree.leaf_count > 0
-    pose = rest_pose(tree)
-    proxies = build_proxies(tree, cell=0.2)
-    centres = proxies.centres(pose)
-    leaf_centre = pose.base[tree.leaf_segment] + quat.rotate(
-        pose.rotation[tree.leaf_segment], tree.leaf_offset
-    )
-    for i in range(tree.leaf_count):
-        own = proxies.segment == tree.leaf_segment[i]
-        d = np.linalg.norm(centres[own] - leaf_centre[i], axis=1)
-        assert (d <= proxies.radius[own] * (1 + 1e-12)).any()
-
-
-def test_sphere_count_follows_length_over_spacing():
-    tree = leafy_tree()
-    proxies = build_proxies(tree, cell=0.5, spacing=0.3)
-    counts = np.bincount(proxies.segment, minlength=tree.segment_count)
-    np.testing.assert_array_equal(counts, np.maximum(1, np.ceil(tree.segment_length / 0.3)))
-    assert proxies.radius.min() >= 0.25  # never smaller than half a cell
-    # the frontal-area shares add up to each segment's wood silhouette + leaf area
-    r_mean = 0.5 * (tree.segment_radius_base + tree.segment_radius_tip)
-    expected = 2 * r_mean * tree.segment_length + tree.segment_leaf_area
-    np.testing.assert_allclose(np.bincount(proxies.segment, proxies.area), expected, rtol=1e-12)
-
-
-def test_spheres_move_rigidly_with_their_segment():
-    tree = leafy_tree()
-    rest = rest_pose(tree)
-    proxies = build_proxies(tree, cell=0.3)
-    rng = np.random.default_rng(3)
-    turn = quat.from_axis_angle(np.array([1.0, 0, 0]), rng.uniform(-1, 1, tree.segment_count))
-    moved = RestPose(
-        base=rest.base + rng.normal(size=rest.base.shape),
-        tip=rest.tip,
-        rotation=quat.multiply(turn, rest.rotation),
-    )
-    c0, c1 = proxies.centres(rest), proxies.centres(moved)
-    seg = proxies.segment
-    # each sphere keeps its distance from its segment's base, and its place on the axis
-    np.testing.assert_allclose(
-        np.linalg.norm(c1 - moved.base[seg], axis=1),
-        np.linalg.norm(c0 - rest.base[seg], axis=1),
-        rtol=1e-12,
-    )
-    np.testing.assert_allclose(
-        c1 - moved.base[seg], quat.rotate(moved.rotation[seg], proxies.offset), atol=1e-12
-    )
 
 
 def test_leaf_rule_density_and_determinism():
