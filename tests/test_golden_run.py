@@ -3,7 +3,10 @@
 `configs/aspen_light_wind_prescribed.yaml` for its first 4 frames: the SHA-256 of every
 cache array, of the animated glTF and of every EXR slice must equal those recorded in
 tests/data/golden_prescribed.json. The record was made before the frame loop was
-restructured (issue 16) and still holds after it.
+restructured (issue 16) and still held after it. Issue 18 changed the motion on purpose
+(the drag implicit in the branch solve, one substep a frame instead of four) and added
+the cache's `tip_wind`: recorded again then, and the later refactors of that issue
+changed no recorded hash.
 
 A mismatch after a change of numpy, numba, the compiler or the machine's libm is not a
 bug in itself (they may round differently): look at what changed, then record again with

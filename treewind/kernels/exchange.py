@@ -51,7 +51,7 @@ def _axis(g, offset, samples, periodic, first_fixed, last_fixed):
     return i, i + 1, w0, w1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def face_stencil(component, shape, gx, gy, gz, y_periodic):
     """The stencil of a point (cell units gx, gy, gz) on face grid `component` (0: u,
     1: v, 2: w) of a box of `shape` (nx, ny, nz) cells: (i0, i1, j0, j1, k0, k1) and the
@@ -82,7 +82,7 @@ def face_stencil(component, shape, gx, gy, gz, y_periodic):
     return i0, i1, j0, j1, k0, k1, wx0, wx1, wy0, wy1, wz0, wz1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _sample_one(grid, component, shape, gx, gy, gz, y_periodic):
     i0, i1, j0, j1, k0, k1, wx0, wx1, wy0, wy1, wz0, wz1 = face_stencil(
         component, shape, gx, gy, gz, y_periodic
@@ -109,7 +109,7 @@ def sample_points(u, v, w, points, origin, h, y_periodic, out):
         out[p, 2] = _sample_one(w, 2, shape, gx, gy, gz, y_periodic)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _splat(grid, i0, i1, j0, j1, k0, k1, wx0, wx1, wy0, wy1, wz0, wz1, value):
     grid[i0, j0, k0] += wx0 * wy0 * wz0 * value
     grid[i1, j0, k0] += wx1 * wy0 * wz0 * value
