@@ -1,5 +1,6 @@
 """`treewind tree` and building the trees of a config (scene.build_stand)."""
 
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -19,12 +20,17 @@ PRESETS = ["quaking_aspen", "black_tupelo", "ca_black_oak", "weeping_willow"]
 def test_tree_stats_and_glb_for_the_qsm(shared_ref, tmp_path):
     out = tmp_path / "qsm.glb"
     result = CliRunner().invoke(
-        cli, ["tree", str(shared_ref / "qsm" / "QSM.csv"), "--stats", "-o", str(out), "--proxies"]
+        cli,
+        ["tree", str(shared_ref / "qsm" / "QSM.csv"), "--stats", "-o", str(out), "--drag-points"],
     )
     assert result.exit_code == 0, result.output
-    assert "segments                     1,149" in result.output
-    assert "height                       3.70 m" in result.output
-    assert out.stat().st_size > 0
+    assert re.search(r"segments +1,149\n", result.output)
+    assert re.search(r"height +3\.70 m\n", result.output)
+    assert re.search(r"drag points \(0\.5 m cells\) +1,149\n", result.output)  # 1 / segment
+    import pygltflib
+
+    names = {node.name for node in pygltflib.GLTF2().load(str(out)).nodes}
+    assert "drag_points" in names
 
 
 @pytest.mark.parametrize("species", PRESETS)
