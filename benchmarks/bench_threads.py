@@ -187,6 +187,7 @@ def crossover() -> list[dict]:
 def per_kernel() -> list[dict]:
     """Serial s/item and 2-thread speed-up of every threaded kernel at benchmark size."""
     from treewind.kernels import branches as kb
+    from treewind.kernels import exchange as kx
     from treewind.kernels import noise as kn
     from treewind.kernels import pressure as kp
     from treewind.kernels import transfer as kt
@@ -230,6 +231,18 @@ def per_kernel() -> list[dict]:
             small.position, small.velocity, cell_start, order, small.origin, 1.0,
             *small.shape, 1.0, wrap, qs)),
     }  # fmt: skip
+    # the exchange's kernels at 100,000 drag points in the box (a stand's count)
+    points = flip.origin + np.random.default_rng(1).random((100_000, 3)) * np.array(
+        flip.shape, dtype=np.float64
+    )
+    values, sampled = np.ones((len(points), 3)), np.empty((len(points), 3))
+    no_second = np.empty((0, 3))
+    kernels["sample_points"] = (
+        len(points),
+        lambda: kx.sample_points(flip.u, flip.v, flip.w, points, flip.origin, 1.0, True, sampled),
+    )
+    kernels["spread_points"] = (len(points), lambda: kx.spread_points(
+        points, values, flip.origin, 1.0, True, wu, wv, ww, no_second, wu, wv, ww))  # fmt: skip
     kernels.update(_segment_kernels(segment_drag, kn, kb))
     rows = []
     for name, (items, call) in kernels.items():
@@ -263,13 +276,14 @@ def _segment_kernels(segment_drag, kn, kb) -> dict:
     m = result["articulated"][0]
     wind, velocity = rng.normal(size=(m, 3)), rng.normal(size=(m, 3))
     axis = np.tile([0.0, 0.0, 1.0], (m, 1))
-    ones, force = np.full(m, 0.01), np.empty((m, 3))
+    ones, force, jacobian = np.full(m, 0.01), np.empty((m, 3)), np.empty((m, 3, 3))
     result["drag"] = (
         m,
         lambda: segment_drag(
-            wind, velocity, axis, ones, ones, ones, 1.2, 0.3, 1.225, 0.5, -0.5, 5.0, force
+            wind, velocity, axis, ones, ones, ones, 1.2, 0.3, 1.225, 0.5, -0.5, 5.0, force,
+            jacobian,
         ),
-    )
+    )  # fmt: skip
     sampler = NoiseSampler(build_noise_texture(default_noise_parameters(size=256)), m, 0)
     sample = np.empty((m, 3), dtype=np.float32)
     result["noise"] = (m, lambda: kn.sample_along_trajectories(
@@ -278,23 +292,28 @@ def _segment_kernels(segment_drag, kn, kb) -> dict:
 
 
 def _branch_call(kb, model, f, d, force, point):
-    """One step of the branch kernel of `model` on forest f, state d."""
+    """One step of the branch kernel of `model` on forest f, state d, with the implicit
+    drag of a uniform damping (as in a run)."""
+    m = f.segment_count
+    jacobian = np.zeros((m, 3, 3))
+    jacobian[:, [0, 1, 2], [0, 1, 2]] = 1e-3  # N s/m
+    applied = np.empty((m, 3))
     if model == "articulated":
 
         def call():
             kb.articulated_step(
                 f.tree_first, f.parent, f.rest_offset, f.rest_rotation, f.mass, f.com_local,
                 f.inertia_local, f.stiffness, f.damping, d.joint_rotation, d.joint_velocity,
-                d.joint_accel, force, point, d._torque, 1 / 96, d.base, d.rotation,
-                d.base_load, *d._scratch,
+                d.joint_accel, force, point, jacobian, applied, d._torque, 1 / 96, d.base,
+                d.rotation, d.base_load, *d._scratch,
             )  # fmt: skip
     else:
 
         def call():
             kb.independent_step(
                 f.parent, f.rest_offset, f.rest_rotation, f.base_inertia, f.stiffness,
-                f.damping, d.joint_rotation, d.joint_velocity, force, point, d._torque,
-                1 / 96, d.base, d.rotation,
+                f.damping, d.joint_rotation, d.joint_velocity, force, point, jacobian,
+                applied, d._torque, 1 / 96, d.base, d.rotation,
             )  # fmt: skip
 
     return call

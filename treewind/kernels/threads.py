@@ -47,7 +47,9 @@ PARALLEL_MIN_SECONDS = 2e-3
 #: Serial cost of one item of each kernel's loop on one thread, seconds (medians on the
 #: 2-core Xeon machine kind; `make bench` prints the measured figures beside these).
 #: Items: cells for grid kernels ("pcg": one iteration's region, per cell), particles,
-#: segments.
+#: segments, drag points. The exchange's two (issue 18) were measured on a day the whole
+#: table ran 2.5-4x slower and are scaled by sample_velocity's ratio that day
+#: (287 and 201 ns against its 153).
 SERIAL_SECONDS_PER_ITEM = {
     "divergence": 0.6e-9,
     "pcg": 3.4e-9,
@@ -55,6 +57,8 @@ SERIAL_SECONDS_PER_ITEM = {
     "p2g": 58e-9,
     "g2p": 130e-9,
     "sample_velocity": 55e-9,
+    "sample_points": 100e-9,
+    "spread_points": 72e-9,
     "cell_strain": 3.5e-9,
     "sample_cells": 19e-9,
     "strain_particles": 6.8e-6,

@@ -146,7 +146,7 @@ class GridExchange:
     def sample(self, u, v, w, points: np.ndarray) -> np.ndarray:
         """(P, 3): the face grids at points (P, 3) m."""
         out = np.empty((len(points), 3))
-        with threads_for("sample_velocity", len(points)):
+        with threads_for("sample_points", len(points)):
             sample_points(u, v, w, points, self.origin, self.h, self.y_periodic, out)
         return out
 
@@ -157,20 +157,22 @@ class GridExchange:
     def spread(self, points: np.ndarray, values: np.ndarray) -> tuple:
         """Face grids (gu, gv, gw) holding values (P, 3) spread from points (P, 3) m."""
         grids = self._faces()
-        spread_points(
-            points, np.ascontiguousarray(values), self.origin, self.h, self.y_periodic,
-            *grids, np.empty((0, 3)), *grids,
-        )  # fmt: skip
+        with threads_for("spread_points", len(points)):
+            spread_points(
+                points, np.ascontiguousarray(values), self.origin, self.h, self.y_periodic,
+                *grids, np.empty((0, 3)), *grids,
+            )  # fmt: skip
         return grids
 
     def spread_pair(self, points: np.ndarray, first: np.ndarray, second: np.ndarray) -> tuple:
         """`spread` of two value arrays (P, 3) at the same points in one pass: their
         face grids ((gu, gv, gw), (su, sv, sw))."""
         a, b = self._faces(), self._faces()
-        spread_points(
-            points, np.ascontiguousarray(first), self.origin, self.h, self.y_periodic,
-            *a, np.ascontiguousarray(second), *b,
-        )  # fmt: skip
+        with threads_for("spread_points", 2 * len(points)):
+            spread_points(
+                points, np.ascontiguousarray(first), self.origin, self.h, self.y_periodic,
+                *a, np.ascontiguousarray(second), *b,
+            )  # fmt: skip
         return a, b
 
     def momentum(self, u, v, w) -> np.ndarray:
