@@ -23,9 +23,15 @@ class TimeConfig(StrictModel):
         1.0,
         gt=0,
         le=10,
-        description="CFL number of the fluid: substeps move particles at most this many cells.",
+        description="CFL number of the fluid: a wind step moves particles at most this many cells.",
     )
-    max_substeps: int = Field(8, ge=1, le=1000, description="Most substeps per frame.")
+    max_substeps: int = Field(
+        8,
+        ge=1,
+        le=1000,
+        description="Most substeps per frame (they follow the wind's CFL number and the trees'"
+        " first mode; the drag is implicit and sets none).",
+    )
 
     @model_validator(mode="after")
     def _one_length(self) -> TimeConfig:
