@@ -83,8 +83,8 @@ def test_the_air_loses_what_the_branches_gain(tmp_path):
     """Over a coupled run (tree swaying, gust, noise, substeps) the momentum the free
     faces lose to the exchange's body force equals the impulse the branch solver
     applied to the segments, to round-off (Peskin 2002, §6). The air's side is measured
-    on the grid itself, after the boundaries are set again, so a force spread onto a
-    face a boundary resets would show as a loss."""
+    on the grid itself, on the faces no boundary resets, so a force spread onto a fixed
+    face would show as a shortfall."""
     sim = Simulation(small_coupled_config(tmp_path), tmp_path)
     gained = np.zeros(3)
     original = sim.wind.step

@@ -38,11 +38,6 @@ class SegmentDrag:
         self.params = params
         self.radius = 0.5 * (forest.radius_base + forest.radius_tip)  #: (m,) m, mean radius
 
-    def force(self, wind: np.ndarray, segments) -> np.ndarray:
-        """(m, 3) N: the drag of wind (m, 3) m/s on the segments (`Segments`: their
-        axes and velocities)."""
-        return self.linearised(wind, segments)[0]
-
     def linearised(self, wind: np.ndarray, segments) -> tuple[np.ndarray, np.ndarray]:
         """The drag of wind (m, 3) m/s on the segments, (m, 3) N, and its derivative
         with respect to the relative velocity wind - segment velocity, (m, 3, 3) N s/m:

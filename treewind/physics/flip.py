@@ -400,14 +400,7 @@ class FlipWind(Wind):
         spread = ex.spread(at, self.points.per_point(reaction))
         for grid, g in zip((self.u, self.v, self.w), spread, strict=True):
             grid -= (dt / ex.cell_mass) * g
-        self._boundaries_v_periodic()
         self.momentum_lost += before - ex.momentum(self.u, self.v, self.w)
-
-    def _boundaries_v_periodic(self) -> None:
-        """The periodic duplicate of v follows its face (the only boundary face the
-        exchange's stencil can change: it never touches a fixed one)."""
-        if self.y_periodic:
-            self.v[:, self.shape[1], :] = self.v[:, 0, :]
 
     def slice(self, points: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray, str]:
         tke = np.zeros((len(points), 2))
