@@ -37,8 +37,8 @@ def reports_input_errors(command):
 def cli():
     """treewind animates trees in wind.
 
-    A coarse FLIP wind simulation, two-way coupled with the trees through proxy
-    spheres, a k-epsilon turbulence budget and a spectral noise texture for the
+    A coarse FLIP wind simulation, two-way coupled with the trees on its grid,
+    a k-epsilon turbulence budget and a spectral noise texture for the
     sub-grid gusts (after A. Selino, Coherent Turbulence, BYU 2011).
 
     Commands available in this release:

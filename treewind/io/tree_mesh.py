@@ -1,5 +1,5 @@
 """Triangle meshes of a tree for export: tapered tubes for the wood, cards for the leaves,
-instanced spheres for the proxies. Vectorised over segments and leaves with numpy.
+instanced spheres for markers (the drag points). Vectorised over segments and leaves with numpy.
 
 Every builder works in the world frame (z up, m) [DESIGN §6]; `z_up_to_y_up` converts its
 output for glTF at export. Each returns vertices (V, 3) float32 m, unit normals (V, 3)

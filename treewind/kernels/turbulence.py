@@ -314,8 +314,8 @@ def advance_arboreal(k_arb, eps_arb, k_sampled, eps_sampled, dt, n_arb, k_floor,
     """Arboreal tke of each segment over dt [Selino 2011, §3.1.2, Fig. 3.4], in place.
 
     k_arb, eps_arb (m,): the tke held by each segment and its dissipation rate;
-    k_sampled, eps_sampled (m,): the aeolian values sampled in the segment's proxies
-    this step (0 where no particle). k_arb first decays by [3.6] with exponent n_arb
+    k_sampled, eps_sampled (m,): the aeolian values sampled at the segment's drag
+    points this step (the cells' particle means). k_arb first decays by [3.6] with exponent n_arb
     from its current values (t0 = n_arb k / eps, stepped exactly as in `k_eps_step`);
     where the sample is larger, the segment takes it (k and eps). Afterwards k_arb is
     max(k_aeolian, k_arb), the tke that drives the segment.
