@@ -222,7 +222,7 @@ def per_kernel() -> list[dict]:
         "sample_velocity": (n, lambda: kt.sample_velocity(
             flip.u, flip.v, flip.w, flip.position, flip.origin, 1.0, True, vel)),
         "cell_strain": (cells, lambda: ku.cell_strain(
-            flip.u, flip.v, flip.w, 1, True, 1.0, out)),
+            flip.u, flip.v, flip.w, 1, True, 1.0, 0.05, out)),
         "sample_cells": (n, lambda: ku.sample_cells(
             out, flip.position, flip.origin, 1.0, True, q)),
         "k_eps": (n, lambda: ku.advance_k_eps(

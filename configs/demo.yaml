@@ -30,7 +30,6 @@ wind:
     reference_height: 10.0  # m
   event:
     - {t: 0.0, speed: 4.0}  # m/s at the reference height
-  restoring_time: 2.0       # s [Selino 2011, §3.4]
   transfer: flip            # flip (FLIP/PIC blend) | apic (affine: less diffusion)
   flip_ratio: 0.95          # of the FLIP/PIC blend
 

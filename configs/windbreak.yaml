@@ -1,8 +1,10 @@
 # A shelterbelt: a row of young quaking aspens 2 m apart across the wind (periodic
 # sides make it endless), for the wake profile behind it against shelterbelt
 # measurements (Loeffler et al. 1992: minimum wind 29-71% of the open wind, 2-6 heights
-# downwind). The xz slice between two trees shows the wake; `make validate-slow`
-# reads its time average at half the tree height (the last 8 s) against them:
+# downwind; Brandle & Finch: shelter up to 30 H). The box reaches 32 tree heights past
+# the row, and the run lasts until the wake has filled it. The xz slice between two
+# trees shows the wake; `make validate-slow` reads its time average at half the tree
+# height (the last 8 s) against them:
 #   treewind simulate configs/windbreak.yaml
 #   treewind slices out/windbreak
 # About 30 minutes on 2 cores (576 frames, measured beside another job). SI units.
@@ -11,12 +13,12 @@ seed: 0
 
 time:
   fps: 24
-  duration: 24.0            # s: the wake takes ~18 s to cross the box
+  duration: 54.0            # s: the wake takes ~45 s to cross the box
   max_substeps: 4           # the wind's CFL needs 2 a frame; the implicit drag, none more
 
 domain:
-  size: [120.0, 8.0, 24.0]  # m: 8 m across (4 trees, periodic), 15 tree heights of wake
-  cell: 0.8
+  size: [240.0, 8.0, 24.0]  # m: 8 m across (4 trees, periodic), 32 tree heights of wake
+  cell: 1.0
   particles_per_cell: 8
   lateral: periodic
 
@@ -25,7 +27,6 @@ wind:
   profile: {type: log, roughness_length: 0.05, reference_height: 10.0}
   event:
     - {t: 0.0, speed: 6.0}
-  restoring_time: 6.0       # s: the wake recovers over ~15 tree heights
 
 turbulence:
   enabled: true

@@ -130,7 +130,9 @@ def test_analyze_compares_two_runs(two_runs, tmp_path):
     assert "with - without" in result.output
     rows = (tmp_path / "compare.csv").read_text().splitlines()
     assert rows[0].startswith("comparison,metric,a,b,difference")
-    assert len(rows) == 1 + 11
+    from treewind.analysis.stats import METRICS
+
+    assert len(rows) == 1 + len(METRICS)  # one row a metric
 
 
 @pytest.mark.filterwarnings("ignore:No analog data:UserWarning")  # the c3d writer's
@@ -181,3 +183,22 @@ def test_bad_input_gets_a_clear_error(two_runs, tmp_path, args, fragment):
     assert result.exit_code == 2, result.output
     assert fragment in result.output
     assert "Traceback" not in result.output
+
+
+def test_band_speed_is_the_rms_velocity_inside_the_band():
+    """A tip swaying at 3 Hz with amplitude A has the RMS speed 2 pi f A / sqrt 2 in the
+    1.6-7 Hz band (Parseval; the Hann window's leakage stays inside the band), and a
+    0.5 Hz sway puts almost none there."""
+    from treewind.analysis.paths import band_speed
+
+    fps, amplitude = 24.0, 0.02
+    t = np.arange(480) / fps
+    fast = np.zeros((t.size, 3))
+    fast[:, 1] = amplitude * np.sin(2 * np.pi * 3.0 * t)
+    expected = 2 * np.pi * 3.0 * amplitude / np.sqrt(2)
+    # finite differences at 24 fps see sin(pi f h) / (pi f h) of the speed: 0.961 at 3 Hz
+    discrete = expected * np.sin(np.pi * 3.0 / fps) / (np.pi * 3.0 / fps)
+    assert band_speed(fast, t, 1.6, 7.0) == pytest.approx(discrete, rel=0.01)
+    slow = np.zeros((t.size, 3))
+    slow[:, 0] = amplitude * np.sin(2 * np.pi * 0.5 * t)
+    assert band_speed(slow, t, 1.6, 7.0) < 0.01 * band_speed(fast, t, 1.6, 7.0)

@@ -155,6 +155,24 @@ def test_defaults_resolved():
     assert parse_config("wind: {profile: {roughness_length: 0.3}}").wind.profile.type == "log"
 
 
+def test_the_noise_band_starts_at_the_grids_cutoff():
+    """Issue 19: the noise carries what the grid cannot, so its band starts at U/(2h)
+    (the event's mean speed, the cell); with no sub-grid band left below max_freq, no
+    noise; a prescribed wind keeps the standalone 1.6 Hz; a given min_freq is kept."""
+    from treewind.config import noise_band
+
+    config = parse_config("domain: {cell: 0.5}\nwind: {event: [{t: 0, speed: 4.0}]}")
+    assert noise_band(config) == (4.0, 7.0)
+    assert (
+        noise_band(parse_config("domain: {cell: 0.25}\nwind: {event: [{t: 0, speed: 4.0}]}"))
+        is None
+    )
+    assert noise_band(parse_config("wind: {model: prescribed}")) == (1.6, 7.0)
+    assert noise_band(parse_config("noise: {min_freq: 2.0}")) == (2.0, 7.0)
+    # the restorative force of the thesis is an option, off by default
+    assert parse_config("").wind.restoring_time is None
+
+
 def test_tree_files_are_relative_to_the_config(tmp_path):
     (tmp_path / "trees").mkdir()
     (tmp_path / "trees" / "t.csv").write_text("id,parent\n")

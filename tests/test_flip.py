@@ -67,16 +67,23 @@ def test_free_stream_stays_uniform(lateral):
 
 @pytest.mark.parametrize("transfer", ["flip", "apic"])
 def test_log_law_inflow_holds_across_the_box(transfer):
-    """A log-law inflow (z0 = 0.05 m, 10 m reference) with the ground's drag on stays
-    within 5% of itself across the box after 200 steps (issue 5): at every x station
-    the mean profile (the lateral mean at each height, as a wind profile is defined)
-    is compared with the inflow face's. Without the ground's drag the slip ground and
-    the transfers' numerical diffusion speed the first layer up by about 25% (FLIP)."""
+    """A log-law inflow (z0 = 0.05 m, 10 m reference) with the surface layer's stresses
+    on (the ground's wall stress, u*^2 through the sky, the eddy viscosity of the
+    approaching layer, kappa u* z: the closure without the budget) stays within 5% of
+    itself across the box after 200 steps from the second layer up (issue 5; issue 19):
+    at every x station the mean profile (the lateral mean at each height, as a wind
+    profile is defined) is compared with the inflow face's. The first layer is held
+    within 10%: the FLIP/PIC blend's numerical diffusion there, a P2G-G2P round trip
+    pulling the first face a sixth of the way to the second at the PIC share 1 - r
+    each step, is (1 - r) h^2 / (6 dt) ~ 0.07 m^2/s, 40% of the physical kappa u* z
+    between the two layers (APIC has none: 3% there). Without the stresses the slip
+    ground lets the first layer run away."""
     profile = Profile.log(roughness_length=0.05, reference_height=10.0, displacement_height=0.0)
     flip = run(box(profile=profile, size=(48.0, 8.0, 16.0), transfer=transfer), 200)
     inflow = flip.u[0].mean(axis=0)  # (nz,)
     mean_profiles = flip.u[1:].mean(axis=1)  # (nx, nz)
-    assert np.abs(mean_profiles / inflow - 1.0).max() < 0.05
+    assert np.abs(mean_profiles[:, 1:] / inflow[1:] - 1.0).max() < 0.05
+    assert np.abs(mean_profiles[:, 0] / inflow[0] - 1.0).max() < 0.10
     # the drag is what holds it: off, the first layer runs away from the log law
     loose = run(
         box(profile=profile, size=(48.0, 8.0, 16.0), transfer=transfer, ground_drag=False), 200

@@ -6,7 +6,10 @@ tests/data/golden_prescribed.json. The record was made before the frame loop was
 restructured (issue 16) and still held after it. Issue 18 changed the motion on purpose
 (the drag implicit in the branch solve, one substep a frame instead of four) and added
 the cache's `tip_wind`: recorded again then, and the later refactors of that issue
-changed no recorded hash.
+changed no recorded hash. Issue 19 made the noise's sampling coherent (a frozen field
+the wind carries, `noise.sampling: coherent`): with `noise.sampling: independent` the
+run of that issue's code still gave every recorded hash, and the record was made again
+with the new default.
 
 A mismatch after a change of numpy, numba, the compiler or the machine's libm is not a
 bug in itself (they may round differently): look at what changed, then record again with

@@ -94,3 +94,57 @@ def test_trajectories_are_seeded():
     np.testing.assert_array_equal(a.sample(3.3), b.sample(3.3))
     np.testing.assert_allclose(np.linalg.norm(a.direction, axis=1), 1.0, rtol=1e-12)
     assert (a.start >= 0).all() and (a.start < 32).all()
+
+
+# --- coherent sampling and the sub-grid share (issue 19) ---------------------------------
+
+
+def test_coherent_sampling_is_frozen_turbulence_carried_by_the_wind(texture):
+    """Taylor's hypothesis: a segment a distance d downwind of another reads, d / U
+    later, exactly what the first read (the texture is a field the air carries at U);
+    two segments at one place read the same V."""
+    from treewind.physics.noise import CoherentNoiseSampler
+
+    speed, fps = 4.0, 24.0
+    sampler = CoherentNoiseSampler(texture, 3, 0.0, speed / fps, seed=3)
+    wind = np.tile([speed, 0.0, 0.0], (3, 1))
+    position = np.array([[1.0, 2.0, 3.0], [1.0, 2.0, 3.0], [1.7, 2.0, 3.0]])
+    first = sampler.sample(position, 0.0, wind)
+    np.testing.assert_array_equal(first[0], first[1])
+    later = sampler.sample(position, 0.7 / speed, wind)
+    np.testing.assert_allclose(later[2], first[0], rtol=1e-6, atol=1e-6)
+    # ending the wind step moves the drift on by the same amount
+    sampler.advance(wind, 0.7 / speed)
+    np.testing.assert_allclose(sampler.sample(position, 0.0, wind)[2], first[0], atol=1e-6)
+
+
+def test_coherent_sampling_shares_gusts_nearby_not_far_away():
+    """Texel U/fps = 0.17 m and a 1.6-7 Hz band (wavelengths 0.6-2.5 m): twigs 5 cm
+    apart read almost the same V (correlation > 0.9), twigs 20 m apart unrelated
+    (|correlation| < 0.1), over 2000 places."""
+    from treewind.physics.noise import CoherentNoiseSampler
+
+    texture = build_noise_texture(default_noise_parameters(size=512, seed=2))
+    rng = np.random.default_rng(0)
+    base = rng.uniform(0, 60, (2000, 3))
+    wind = np.zeros((2000, 3))
+    sampler = CoherentNoiseSampler(texture, 2000, 0.0, 4.0 / 24.0, seed=1)
+    here = sampler.sample(base, 0.0, wind)[:, 0]
+    near = sampler.sample(base + [0.0, 0.05, 0.0], 0.0, wind)[:, 0]
+    far = sampler.sample(base + [0.0, 20.0, 0.0], 0.0, wind)[:, 0]
+    assert np.corrcoef(here, near)[0, 1] > 0.9
+    assert abs(np.corrcoef(here, far)[0, 1]) < 0.1
+
+
+def test_subgrid_share_is_the_inertial_range_above_the_cutoff():
+    """k_sgs = integral from pi/h to infinity of C_K eps^(2/3) kappa^(-5/3) (Pope 2000,
+    §6.5, C_K = 1.5), capped at k."""
+    from scipy import integrate
+
+    from treewind.physics.noise import subgrid_tke
+
+    eps, h = 0.02, 0.5
+    expected, _ = integrate.quad(lambda q: 1.5 * eps ** (2 / 3) * q ** (-5 / 3), np.pi / h, np.inf)
+    got = subgrid_tke(np.array([10.0, 1e-4]), np.array([eps, eps]), h)
+    assert got[0] == pytest.approx(expected, rel=1e-6)
+    assert got[1] == 1e-4  # a weak k is all sub-grid

@@ -169,7 +169,9 @@ def test_tke_appears_in_the_wake_of_a_porous_crown_not_upstream():
     produces tke that the
     particles carry downstream; upstream the particles stay at the floor. The mean k
     in the wake exceeds the upstream mean by orders of magnitude (the issue asks for
-    the ratio; it is printed)."""
+    the ratio; it is printed). Upstream ends a cell before the crown: the grid's
+    diffusion of k (issue 19) reaches the cell in front of it, though against 10 m/s
+    the physical reach D / U of nu_t ~ 0.5 m^2/s is 5 cm."""
     centre = np.array([10.0, 0.0, 8.0])
     spacing = 0.5
     axis = np.arange(-2.5, 2.51, spacing)
@@ -186,7 +188,7 @@ def test_tke_appears_in_the_wake_of_a_porous_crown_not_upstream():
     lateral = np.linalg.norm(flip.position[:, 1:] - centre[1:], axis=1) < 3.5
     kp = flip.tke[:, 0]
     wake = kp[lateral & (x > 13.0) & (x < 25.0)].mean()
-    upstream = kp[lateral & (x > 1.0) & (x < 7.0)].mean()
+    upstream = kp[lateral & (x > 1.0) & (x < 6.0)].mean()
     print(f"wake/upstream mean k: {wake / upstream:.3g} ({wake:.3g} / {upstream:.3g} m2/s2)")
     assert upstream < 10 * default_tke_parameters().k_floor
     assert wake > 100 * upstream
@@ -245,20 +247,27 @@ def _run(tmp_path, name, frames, **changes):
 
 
 def test_the_leeward_tree_is_driven_by_the_windward_trees_wake(tmp_path):
-    """Uniform 8 m/s (no tke in the approaching wind): the windward crown's shear makes
-    tke that its wake carries to the leeward tree, whose segments are then driven by
-    far more tke than the windward tree's [Selino 2011, Figs. 3.5 and 4.5]. The cache
-    carries the driving tke per segment. The crowns are leafier than test_simulate's
-    (40 leaves of 0.25 m per stem): the first release's run took 4x their drag from the
-    air (coupling.permeability 0.2, removed with the proxy spheres), the grid exchange
-    takes the physical drag."""
+    """Uniform 8 m/s (no tke in the approaching wind): the windward crown makes tke,
+    from its own drag (the canopy sources, issue 19) and its edges' shear, and its wake
+    carries it to the leeward tree [Selino 2011, Figs. 3.5 and 4.5]. Each crown's own
+    drag makes k ~ (beta_p / beta_d) U^2 of its local wind (Sanz 2003), so the sheltered
+    leeward crown makes less of its own; what marks the wake is the turbulence
+    intensity: sqrt(k) over the local mean wind at the leeward tree's tips exceeds the
+    windward's (median over the tips and the last 2/3 of the frames). The cache carries
+    the driving tke per segment and the resolved wind at the tips. The crowns are
+    leafier than test_simulate's (40 leaves of 0.25 m per stem)."""
     run = _run(tmp_path, "wake", 36, **{"Leaves: 8": "Leaves: 40, LeafScale: 0.25"})
-    tree = run.topology["segment_tree"]
-    k = np.mean([run[n]["segment_tke"] for n in run.frame_numbers[12:]], axis=0)
-    ratio = k[tree == 1].mean() / k[tree == 0].mean()
-    print(f"driving tke, leeward / windward tree: {ratio:.3g}")
-    assert ratio > 3.0
-    assert np.all(k >= default_tke_parameters().k_floor * (1 - 1e-6))
+    topo = run.topology
+    tips = topo["tip_segments"]
+    tree = topo["segment_tree"][tips]
+    frames = run.frame_numbers[12:]
+    k = np.stack([run[n]["segment_tke"][tips] for n in frames])
+    wind = np.stack([np.linalg.norm(run[n]["tip_wind"], axis=1) for n in frames])
+    intensity = np.sqrt(k) / wind
+    leeward, windward = np.median(intensity[:, tree == 1]), np.median(intensity[:, tree == 0])
+    print(f"tips' turbulence intensity, leeward / windward: {leeward:.3g} / {windward:.3g}")
+    assert leeward > windward
+    assert np.all(run[frames[-1]]["segment_tke"] >= default_tke_parameters().k_floor * (1 - 1e-6))
 
 
 def _windowed_tortuosity(run, skip=24, window=24):

@@ -4,15 +4,18 @@ live in the config schema; physics never reads the config].
 One function per physics parameter set; `treewind.scene` does the same for the trees.
 """
 
+import math
 from dataclasses import replace
 
 from treewind.config import (
+    STANDALONE_MIN_FREQ,
     BranchesConfig,
     NoiseConfig,
     TreewindConfig,
     TurbulenceConfig,
 )
 from treewind.physics.branches import BranchParameters
+from treewind.physics.closure import ClosureParameters, log_layer_sigma_eps
 from treewind.physics.drag import DragParameters
 from treewind.physics.flip import FlipParameters
 from treewind.physics.noise import NoiseParameters
@@ -41,13 +44,18 @@ def drag_parameters(b: BranchesConfig) -> DragParameters:
     )
 
 
-def noise_parameters(n: NoiseConfig, seed: int, fps: float | None = None) -> NoiseParameters:
+def noise_parameters(
+    n: NoiseConfig, seed: int, fps: float | None = None, min_freq: float | None = None
+) -> NoiseParameters:
     """fps: the texture's sample rate when the section leaves it to the run (noise.fps
-    unset outside a run config)."""
+    unset outside a run config); min_freq: the band's lower edge the run resolved
+    (`config.noise_band`; default noise.min_freq, else the standalone edge)."""
+    if min_freq is None:
+        min_freq = n.min_freq if n.min_freq is not None else STANDALONE_MIN_FREQ
     return NoiseParameters(
         size=n.size,
         fps=n.fps if n.fps is not None else fps,
-        min_freq=n.min_freq,
+        min_freq=min_freq,
         max_freq=n.max_freq,
         mean_wind=n.mean_wind,
         kappa=n.kappa,
@@ -104,10 +112,27 @@ def flip_parameters(config: TreewindConfig, tke: TkeParameters | None, seed: int
         transfer=w.transfer,
         flip_ratio=w.flip_ratio,
         pressure_rtol=w.pressure_tolerance,
-        restoring_time=w.restoring_time,
+        restoring_time=w.restoring_time if w.restoring_time is not None else math.inf,
         ground_drag=w.ground_drag,
         tke=tke,
         seed=seed,
+        closure=closure_parameters(config.turbulence) if w.eddy_viscosity else None,
+    )
+
+
+def closure_parameters(t: TurbulenceConfig) -> ClosureParameters:
+    c = t.canopy
+    sigma_eps = t.sigma_eps
+    if sigma_eps is None:
+        sigma_eps = log_layer_sigma_eps(t.c_mu, t.c_eps1, t.c_eps2)
+    return ClosureParameters(
+        sigma_k=t.sigma_k,
+        sigma_eps=sigma_eps,
+        max_length_scale=t.max_length_scale if t.max_length_scale is not None else math.inf,
+        beta_p=c.beta_p,
+        beta_d=c.beta_d,
+        c_eps4=c.c_eps4,
+        c_eps5=c.c_eps5,
     )
 
 

@@ -19,6 +19,7 @@ class Plan:
     particles: int = 0
     substeps_needed: int = 0
     wind_steps: int = 0  #: FLIP steps per frame (0: prescribed wind)
+    noise: str = ""  #: the synthesised turbulence's band and sampling, or why there is none
 
     def describe(self) -> str:
         rows = [
@@ -42,6 +43,7 @@ class Plan:
                 else f"{self.particles:,} ({self.wind_steps} wind steps per frame)",
             ),
             ("wind / branches", f"{self.wind_model} / {self.branch_model}"),
+            ("noise", self.noise),
             ("memory (estimate)", f"{self.memory_mb:,.0f} MB"),
             ("output (estimate)", f"{self.output_mb:,.0f} MB"),
         ]
@@ -61,7 +63,7 @@ def make_plan(sim, frames: int | None = None) -> Plan:
         # the implicit drag: jacobians (two: the substep's and the solver's zeros),
         # applied forces and the wind step's impulse
         + m * 8 * (9 + 9 + 3 + 3)
-        + sim.noise.velocity.nbytes
+        + (sim.noise.velocity.nbytes if sim.noise is not None else 0)
     )
     steps = sim.steps
     return Plan(
@@ -78,4 +80,19 @@ def make_plan(sim, frames: int | None = None) -> Plan:
         particles=sim.wind.particle_count,
         substeps_needed=steps.needed,
         wind_steps=steps.wind_steps,
+        noise=_noise_text(sim),
     )
+
+
+def _noise_text(sim) -> str:
+    c = sim.config
+    if not c.turbulence.enabled:
+        return "none (turbulence.enabled: false)"
+    if sim.noise_band is None:
+        return (
+            f"none: the grid's cutoff U/(2 cell) is above noise.max_freq {c.noise.max_freq:g} Hz"
+            " (the grid resolves the branches' band; set noise.min_freq to force a band)"
+        )
+    low, high = sim.noise_band
+    share = "the sub-grid share of k" if sim.noise_cell is not None else "all of k"
+    return f"{low:.2f}-{high:.2f} Hz, {c.noise.sampling} sampling, carrying {share}"

@@ -27,7 +27,7 @@ from typing import NamedTuple
 import numpy as np
 
 from treewind.clock import StageClock
-from treewind.config import TreewindConfig, dump_resolved
+from treewind.config import TreewindConfig, dump_resolved, event_peak_speed, noise_band
 from treewind.errors import TreewindInputError
 from treewind.guard import RunawayGuard, SimulationError
 from treewind.io import cache, writers
@@ -45,13 +45,19 @@ from treewind.physics.branches import BranchDynamics, build_forest
 from treewind.physics.drag import SegmentDrag
 from treewind.physics.exchange import DragPoints
 from treewind.physics.flip import FlipWind
-from treewind.physics.noise import NoiseSampler, build_noise_texture, synthesised_wind
+from treewind.physics.noise import (
+    CoherentNoiseSampler,
+    NoiseSampler,
+    build_noise_texture,
+    subgrid_tke,
+    synthesised_wind,
+)
 from treewind.physics.substeps import plan_substeps
 from treewind.physics.turbulence import ArborealTke
 from treewind.physics.wind import PrescribedWind
 from treewind.plan import make_plan
 from treewind.scene import build_stand, check_trees_in_domain
-from treewind.state import FrameLoads, SimState
+from treewind.state import FrameLoads, NoiseState, SimState
 
 __all__ = ["Simulation", "SimulationError"]
 
@@ -62,6 +68,8 @@ class Coupled(NamedTuple):
     velocity: np.ndarray  #: (m, 3) m/s, the mean wind u at the segments
     tke: np.ndarray  #: (m,) m^2/s^2, the tke that drives each segment
     impulse: np.ndarray  #: (m, 3) N s, what the substeps so far applied (two-way)
+    start: float  #: s, when the wind step began
+    noise_tke: np.ndarray  #: (m,) m^2/s^2, the share of tke the noise carries
 
 
 class Simulation:
@@ -81,17 +89,37 @@ class Simulation:
         self.branches = BranchDynamics(self.forest, config.branches.model)
         self.drag = SegmentDrag(self.forest, drag_parameters(config.branches))
         self.tips = _tip_segments(self.forest.parent)
-        n, tc = config.noise, config.turbulence
-        self.noise_alpha = tc.alpha if tc.enabled else 0.0
-        self.noise = build_noise_texture(noise_parameters(n, int(seeds[1].generate_state(1)[0])))
-        m = self.forest.segment_count
-        self.sampler = NoiseSampler(self.noise, m, seeds[2], texels_per_frame=n.texels_per_frame)
         self.wind = self._wind(seeds[0], int(seeds[3].generate_state(1)[0]))
+        self._noise(seeds[1], seeds[2])
+        m, tc = self.forest.segment_count, config.turbulence
         self.arboreal = None
         if self.wind.has_budget:
             self.arboreal = ArborealTke(m, tke_parameters(tc), tc.arboreal_decay_exponent)
         self.steps = self._plan_substeps()
         self.dt = 1.0 / (self.fps * self.steps.substeps)
+
+    def _noise(self, texture_seed, sampler_seed) -> None:
+        """The texture V and its sampler (None without noise: turbulence off, or a grid
+        that resolves the whole band, `config.noise_band`)."""
+        c = self.config
+        n, tc, m = c.noise, c.turbulence, self.forest.segment_count
+        band = noise_band(c)
+        self.noise_band = band
+        self.noise = self.sampler = self.noise_cell = None
+        self.noise_alpha = tc.alpha if tc.enabled and band is not None else 0.0
+        if self.noise_alpha == 0.0:
+            return
+        seed = int(texture_seed.generate_state(1)[0])
+        self.noise = build_noise_texture(noise_parameters(n, seed, min_freq=band[0]))
+        #: the noise carries the sub-grid share of k (FLIP with the budget) or all of it
+        self.noise_cell = c.domain.cell if self.wind.has_budget and c.wind.model == "flip" else None
+        if n.sampling == "independent":
+            self.sampler = NoiseSampler(
+                self.noise, m, sampler_seed, texels_per_frame=n.texels_per_frame
+            )
+            return
+        texel = max(event_peak_speed(c), 0.1) / n.fps
+        self.sampler = CoherentNoiseSampler(self.noise, m, c.wind.direction, texel, sampler_seed)
 
     def _wind(self, gust_seed, flip_seed: int):
         """The prescribed wind, or the FLIP wind with the segments' drag points."""
@@ -132,7 +160,12 @@ class Simulation:
     def snapshot(self) -> SimState:
         """The run's time-varying state now: what a checkpoint saves."""
         arboreal = self.arboreal.state if self.arboreal is not None else None
-        return SimState(self.branches.state, self.wind.state(), arboreal)
+        noise = NoiseState(self.sampler.drift) if self.coherent else None
+        return SimState(self.branches.state, self.wind.state(), arboreal, noise)
+
+    @property
+    def coherent(self) -> bool:
+        return isinstance(self.sampler, CoherentNoiseSampler)
 
     def restore(self, state: SimState) -> None:
         self.branches.load_state(state.branches)
@@ -140,6 +173,8 @@ class Simulation:
             self.wind.load_state(state.wind)
         if self.arboreal is not None:
             self.arboreal.state = state.arboreal
+        if self.coherent:
+            self.sampler.drift = state.noise.drift.copy()
 
     # --- one frame --------------------------------------------------------------------
     def advance_frame(self, frame: int) -> FrameLoads:
@@ -156,6 +191,8 @@ class Simulation:
                 start = t + h - dt
                 reaction = coupled.impulse / dt if self.wind.two_way else None
                 self.wind.step(dt, start, reaction)
+                if self.coherent:
+                    self.sampler.advance(coupled.velocity, dt)
             np.maximum(peak, self.branches.base_bending(), out=peak)
         return FrameLoads(drag=force, wind=coupled.velocity, tke=coupled.tke, peak_base_moment=peak)
 
@@ -171,16 +208,25 @@ class Simulation:
             # --- 1, 2, 5. the wind at the segments (two-way: the air as the branches'
             #     drag slows it over the wind step); 6. the tke that drives them ---
             sample = self.wind.exchange(segments, t, dt)
-            tke = sample.tke
+            tke, eps = sample.tke, sample.eps
             if self.arboreal is not None:
                 tke = self.arboreal.update(sample.tke, sample.eps, dt)
+                eps = self.arboreal.state.eps
             impulse = np.zeros((self.forest.segment_count, 3))
-            coupled = Coupled(sample.velocity, tke, impulse)
+            noise_tke = tke
+            if self.noise_alpha > 0.0 and self.noise_cell is not None:
+                noise_tke = subgrid_tke(tke, eps, self.noise_cell)
+            coupled = Coupled(sample.velocity, tke, impulse, t, noise_tke)
             clock.lap("coupling")
-        # --- 7. synthesised wind U = u + alpha sqrt(k) V [Selino 2011, §3.2] ---
-        wind = synthesised_wind(
-            coupled.velocity, coupled.tke, self.noise_alpha, self.sampler, t * self.fps
-        )
+        # --- 7. synthesised wind U = u + alpha sqrt(k) V [Selino 2011, §3.2], k the share
+        #     the grid cannot carry ---
+        wind = coupled.velocity
+        if self.noise_alpha > 0.0:
+            if self.coherent:
+                noise = self.sampler.sample(segments.mid, t - coupled.start, coupled.velocity)
+            else:
+                noise = self.sampler.sample(t * self.fps)
+            wind = synthesised_wind(coupled.velocity, coupled.noise_tke, self.noise_alpha, noise)
         clock.lap("noise")
         # --- 8. drag on the moving segments, implicit in their motion ---
         force, jacobian = self.drag.linearised(wind, segments)

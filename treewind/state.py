@@ -137,6 +137,14 @@ class ArborealState:
 
 
 @dataclass
+class NoiseState:
+    """The coherent noise's drift [issue 19]: drift (m, 3) m, the integral of the resolved
+    wind at each segment since t = 0 (`CoherentNoiseSampler`)."""
+
+    drift: np.ndarray
+
+
+@dataclass
 class FrameLoads:
     """What the branches carried over the last frame, for the outputs (recomputed every
     frame, not checkpointed).
@@ -157,14 +165,21 @@ class FrameLoads:
 @dataclass
 class SimState:
     """The time-varying state of a run: the branches, the wind (None: the prescribed
-    wind has none) and the arboreal tke (None without the k-epsilon budget).
+    wind has none), the arboreal tke (None without the k-epsilon budget) and the
+    coherent noise's drift (None with independent sampling).
     `checkpoint()` and `from_checkpoint()` turn it into flat arrays and back."""
 
     branches: BranchState
     wind: FlipState | None = None
     arboreal: ArborealState | None = None
+    noise: NoiseState | None = None
 
-    _PARTS = {"branches": BranchState, "wind": FlipState, "arboreal": ArborealState}
+    _PARTS = {
+        "branches": BranchState,
+        "wind": FlipState,
+        "arboreal": ArborealState,
+        "noise": NoiseState,
+    }
 
     def checkpoint(self) -> dict[str, np.ndarray]:
         """{'part.field': array} of every checkpointed part."""

@@ -11,9 +11,13 @@ L_c (L_c = 1 / (c_d a_f) the canopy drag length, a_f the frontal area density) t
 profile is u_h exp(beta (z - h) / l), i.e. a = c_d LAI / (2 beta^2), LAI = a_f h, with
 beta = u* / u_h about 0.3 across canopies (0.25-0.35 over their data sets).
 
-The canopy here: h = 4 m, LAI = 2, c_d = 0.2 (so a = 2.2 at beta = 0.3), its drag
-1/2 rho c_d a_f |u| u per unit volume carried by drag points on a lattice of spacing
-s = h/2, each with C_d A = c_d a_f s^3, exchanged on the grid as the trees are
+The canopy here: h = 4 m, LAI = 2, c_d = 0.2 (so a = 2.2 at beta = 0.3). Its drag is
+the canopy literature's rho c_d a_f |u| u per unit volume (Harman & Finnigan's momentum
+balance d tau / dz = c_d a u^2, from which l = 2 beta^3 / (c_d a); Shaw & Schumann
+1992), without the factor 1/2 of a single body's drag law: the drag points, on a
+lattice of spacing s = h/2, each carry C_d A = 2 c_d a_f s^3 in treewind's
+1/2 rho C_d A |u| u. (The first release gave them c_d a_f s^3, half the drag of the
+reference's canopy.) They are exchanged on the grid as the trees are
 (`physics.exchange.StillPorousBody`). The inflow is a log
 profile over the canopy (z0 = 0.1 h, d = 2/3 h); the profile is read, time-averaged and
 averaged across the box, over the last 12 h of a 24 h long canopy.
@@ -21,7 +25,8 @@ averaged across the box, over the last 12 h of a 24 h long canopy.
 
 import numpy as np
 
-from treewind.parameters import default_flip_parameters
+from treewind.parameters import default_flip_parameters, default_tke_parameters
+from treewind.physics.closure import friction_velocity
 from treewind.physics.exchange import StillPorousBody
 from treewind.physics.flip import FlipWind
 from treewind.physics.wind import MeanWind, Profile
@@ -32,11 +37,15 @@ BETA_BAND = (0.25, 0.35)  # Harman & Finnigan 2007, Table 1
 
 
 def canopy_profile(steps=700, restoring_time=None):
-    """Mean u(z) / u_h in the canopy's downstream half; returns (z / h, u / u_h, u_h).
+    """Mean u(z) / u_h in the canopy's downstream half; returns (z / h, u / u_h, u_h,
+    turbulence), turbulence a dict of the canopy top's k / u*^2 and sigma_u / u*
+    (resolved variance plus the sub-grid 2k/3), u* the inflow's (the stress the sky
+    carries in, which the canopy top holds in equilibrium).
 
-    restoring_time None: no restorative force, the canopy flow is the inflow's, slowed
-    by the drag and turned by the pressure; a time (s): the restorative force
-    [Selino 2011, §3.4] pulls slow air towards the inflow profile as in a run."""
+    The wind has the run's default closure (k-epsilon as the sub-grid model with the
+    canopy sources, the surface layer's stresses; `physics.closure`). restoring_time
+    None: no restorative force (the default); a time (s): the thesis's restorative force
+    [Selino 2011, §3.4] pulls slow air towards the inflow profile."""
     profile = Profile.log(
         roughness_length=0.1 * HEIGHT, reference_height=TOP, displacement_height=2 / 3 * HEIGHT
     )
@@ -44,7 +53,7 @@ def canopy_profile(steps=700, restoring_time=None):
     length = X_CANOPY + CANOPY_LENGTH + 4 * HEIGHT
     params = default_flip_parameters(
         origin=(0.0, 0.0, 0.0), size=(length, WIDTH, TOP), cell=CELL, seed=0,
-        restoring_time=restoring_time or np.inf, ground_drag=False,
+        restoring_time=restoring_time or np.inf, tke=default_tke_parameters(),
     )  # fmt: skip
     spacing = CELL / 2
     xs = np.arange(X_CANOPY + spacing / 2, X_CANOPY + CANOPY_LENGTH, spacing)
@@ -52,14 +61,16 @@ def canopy_profile(steps=700, restoring_time=None):
     zs = np.arange(spacing / 2, HEIGHT, spacing)
     centres = np.stack(np.meshgrid(xs, ys, zs, indexing="ij"), -1).reshape(-1, 3)
     frontal_density = LAI / HEIGHT
-    area = np.full(len(centres), DRAG_COEFFICIENT * frontal_density * spacing**3)
+    # 1/2 rho (C_d A) |u| u per point = rho c_d a_f |u| u s^3 (the module docstring)
+    area = np.full(len(centres), 2.0 * DRAG_COEFFICIENT * frontal_density * spacing**3)
     canopy = StillPorousBody(centres, area, CELL)
     flip = FlipWind(params, wind, canopy.points, canopy.drag, two_way=True)
     px = np.arange(X_CANOPY + CANOPY_LENGTH / 2, X_CANOPY + CANOPY_LENGTH, CELL)
     py = np.arange(CELL / 2, WIDTH, CELL)
     pz = np.arange(CELL / 2, 1.5 * HEIGHT, CELL)
     grid = np.stack(np.meshgrid(px, py, pz, indexing="ij"), -1).reshape(-1, 3)
-    t, samples = 0.0, []
+    top = np.column_stack([grid[:, :2], np.full(len(grid), HEIGHT)])[:: pz.size]
+    t, samples, at_top, k_top = 0.0, [], [], []
     for step in range(steps):
         dt = flip.cfl_dt(1.0)
         canopy.step(flip, t, dt)
@@ -67,9 +78,19 @@ def canopy_profile(steps=700, restoring_time=None):
         if step >= steps // 2:
             u = flip.grid_velocity(grid)[:, 0].reshape(px.size, py.size, pz.size)
             samples.append(u.mean(axis=(0, 1)))
+            at_top.append(flip.grid_velocity(top)[:, 0])
+            k_top.append(flip._sample_tke(top)[:, 0].mean())
     u = np.mean(samples, axis=0)
     u_h = float(np.interp(HEIGHT, pz, u))
-    return pz / HEIGHT, u / u_h, u_h
+    ustar = friction_velocity(profile, U_REF)
+    k = float(np.mean(k_top))
+    resolved = float(np.var(np.array(at_top) - np.mean(at_top, axis=0)))
+    turbulence = {
+        "k": k / ustar**2,
+        "sigma_u": float(np.sqrt(resolved + 2.0 * k / 3.0)) / ustar,
+        "ustar": ustar,
+    }
+    return pz / HEIGHT, u / u_h, u_h, turbulence
 
 
 def attenuation_coefficient(z, u):

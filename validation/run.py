@@ -240,6 +240,34 @@ def demo_tree_frequency():
     ]  # fmt: skip
 
 
+def surface_layer():
+    from surface_layer import surface_layer as run
+
+    z, u, k, u_log, k_log, ustar = run(duration=60.0)
+    above = z >= 2.0  # from two cells up (1 m cells)
+    du = float(np.max(np.abs(u[above] / u_log[above] - 1)))
+    dk = float(np.max(np.abs(k[above] / k_log[above] - 1)))
+    plt = _pyplot()
+    fig, (left, right) = plt.subplots(1, 2, figsize=(7.5, 3.8), sharey=True)
+    left.semilogy(u, z, "o", label="treewind, 50-60 s")
+    left.semilogy(u_log, z, "k--", label="log law")
+    left.set_xlabel("u (m/s)")
+    left.set_ylabel("z (m)")
+    left.legend(fontsize=8)
+    right.plot(k / ustar**2, z, "o")
+    right.axvline(1 / np.sqrt(0.09), color="k", ls="--", label="u*^2 / sqrt(C_mu)")
+    right.set_xlabel("k / u*^2")
+    right.legend(fontsize=8)
+    plot = _save(fig, "surface_layer.png")
+    src = "Richards & Hoxey 1993 (the k-epsilon equilibrium of the neutral surface layer)"
+    return [
+        row("empty box, 60 s: largest |u / u_log - 1| from two cells up", du, "<= 0.10", src,
+            du <= 0.10, plot),
+        row("empty box, 60 s: largest |k / (u*^2/sqrt(C_mu)) - 1| from two cells up", dk,
+            "<= 0.10", src, dk <= 0.10, plot),
+    ]  # fmt: skip
+
+
 def windbreak():
     from shelterbelt_wake import wake
 
@@ -279,14 +307,14 @@ def canopy_profile():
     )
 
     low, high = reference_band()
-    z, u, _ = canopy_profile()
+    z, u, _, turbulence = canopy_profile()
     a = attenuation_coefficient(z, u)
-    z6, u6, _ = canopy_profile(restoring_time=6.0)
+    z6, u6, _, _ = canopy_profile(restoring_time=6.0)
     a6 = attenuation_coefficient(z6, u6)
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(4.8, 4.2))
-    ax.semilogx(u, z, "o-", label=f"no restoring force: a = {a:.2f}")
-    ax.semilogx(u6, z6, "s-", label=f"restoring force, 6 s: a = {a6:.2f}")
+    ax.semilogx(u, z, "o-", label=f"default (no restoring force): a = {a:.2f}")
+    ax.semilogx(u6, z6, "s-", label=f"thesis's restoring force, 6 s: a = {a6:.2f}")
     zz = np.linspace(0.5, 1.0, 20)
     mid = DRAG_COEFFICIENT * LAI / (2 * 0.3**2)
     ax.semilogx(
@@ -299,11 +327,16 @@ def canopy_profile():
     plot = _save(fig, "canopy_profile.png")
     band = f"{low:.2f}-{high:.2f} (c_d LAI / (2 beta^2), beta {BETA_BAND[0]}-{BETA_BAND[1]})"
     src = "Harman & Finnigan 2007; Cionco 1965"
+    raupach = "Raupach, Finnigan & Brunet 1996"
+    k_top, sigma_u = turbulence["k"], turbulence["sigma_u"]
     return [
-        row("canopy attenuation coefficient a (upper canopy, no restoring force)", a, band, src,
+        row("canopy attenuation coefficient a (upper canopy, the default closure)", a, band, src,
             low <= a <= high, plot),
-        row("canopy attenuation coefficient a (restoring force, 6 s)", a6, band, src,
-            low <= a6 <= high, plot),
+        row("canopy top: k / u*^2", k_top, "2-6", raupach, 2 <= k_top <= 6, plot),
+        row("canopy top: sigma_u / u* (resolved + isotropic sub-grid 2k/3)", sigma_u,
+            "near 2 (1.6-2.4)", raupach, 1.6 <= sigma_u <= 2.4, plot),
+        row("canopy attenuation a with the thesis's restoring force (an option, off by"
+            " default)", a6, band, src, None, plot),
     ]  # fmt: skip
 
 
@@ -314,17 +347,38 @@ def canopy_profile():
 REUSE = {"enabled": False, "reused": []}
 
 
-def _simulated(name: str) -> Path:
-    """Run configs/<name>.yaml into out/validation/<name>; with --reuse, keep a complete
-    run of the same resolved config there (same config, same frames, as long as the
-    code did not change since: the option is for re-running the analysis)."""
+def _config(name: str, changes: dict | None = None):
+    """configs/<name>.yaml with `changes` {dotted key: value} applied (a list index is a
+    number: 'trees.0.seed')."""
+    import yaml
+
+    from treewind.config import load_config, parse_config
+
+    path = ROOT / "configs" / f"{name}.yaml"
+    if not changes:
+        return load_config(path)
+    data = yaml.safe_load(path.read_text())
+    for key, value in changes.items():
+        *parents, last = key.split(".")
+        node = data
+        for part in parents:
+            node = node[int(part)] if isinstance(node, list) else node.setdefault(part, {})
+        node[int(last) if isinstance(node, list) else last] = value
+    return parse_config(yaml.safe_dump(data), source=str(path), base_dir=path.parent)
+
+
+def _simulated(name: str, changes: dict | None = None, label: str | None = None) -> Path:
+    """Run configs/<name>.yaml (with `changes`, `_config`) into out/validation/<label or
+    name>; with --reuse, keep a complete run of the same resolved config there (same
+    config, same frames, as long as the code did not change since: the option is for
+    re-running the analysis)."""
     import json
 
-    from treewind.config import dump_resolved, load_config
+    from treewind.config import dump_resolved
     from treewind.simulation import Simulation
 
-    config = load_config(ROOT / "configs" / f"{name}.yaml")
-    run_dir = ROOT / "out" / "validation" / name
+    config = _config(name, changes)
+    run_dir = ROOT / "out" / "validation" / (label or name)
     resolved = run_dir / "config.resolved.yaml"
     info = run_dir / "run.json"
     if (
@@ -336,7 +390,7 @@ def _simulated(name: str) -> Path:
     ):
         stamp = json.loads(info.read_text()).get("updated")
         print(f"  reusing the complete run {run_dir} ({stamp})", flush=True)
-        REUSE["reused"].append(f"{name} (simulated {stamp})")
+        REUSE["reused"].append(f"{label or name} (simulated {stamp})")
         return run_dir
     if run_dir.exists():
         import shutil
@@ -401,18 +455,99 @@ def windbreak_trees():
     ]  # fmt: skip
 
 
+#: tree seeds of the Fig. 4.3 comparison (configs/aspen_light_wind*.yaml use seed 1)
+FIG_4_3_SEEDS = (1, 2, 3)
+#: what "exceeds" means there: the median over the tips at least this much higher with
+#: turbulence, and the bootstrap 95% interval of the difference above zero, every seed
+FIG_4_3_MARGIN = 1.2
+
+
 def tortuosity_with_and_without():
+    """Thesis Fig. 4.3: the tips' paths with and without the synthesised turbulence,
+    for several trees (seeds), measured by `treewind analyze`: the tortuosity L/D (the
+    first release's row), the corrected sinuosity (Benhamou 2004) and the RMS tip
+    speed in the noise band, with the comparison's bootstrap interval."""
     from treewind.analysis.report import analyze
 
     out = ROOT / "out" / "validation"
-    runs = [
-        str(_simulated(name)) for name in ("aspen_light_wind_no_turbulence", "aspen_light_wind")
-    ]
-    report = analyze(runs, out / "analysis", start=100 / 24)
-    off = report["aspen_light_wind_no_turbulence"]["metrics"]["all"]["tortuosity"]["median"]
-    on = report["aspen_light_wind"]["metrics"]["all"]["tortuosity"]["median"]
-    return [row("tip-path tortuosity L/D with / without turbulence", on / off, "> 1",
-                "Selino 2011 Fig. 4.3", on > off)]  # fmt: skip
+    rows, ratios = [], {"tortuosity": [], "sinuosity_corrected": [], "band_speed": []}
+    intervals = {m: [] for m in ratios}
+    for seed in FIG_4_3_SEEDS:
+        runs = []
+        for name in ("aspen_light_wind_no_turbulence", "aspen_light_wind"):
+            changes = None if seed == 1 else {"trees.0.seed": seed}
+            label = name if seed == 1 else f"{name}_seed{seed}"
+            runs.append(str(_simulated(name, changes, label)))
+        config = _config("aspen_light_wind")
+        from treewind.config import noise_band
+
+        band = noise_band(config) or (1.6, 7.0)
+        report = analyze(runs, out / f"analysis_seed{seed}", start=100 / 24, band=band)
+        (comparison,) = report["comparisons"].values()
+        for r in comparison:
+            if r["metric"] in ratios:
+                ratios[r["metric"]].append(r["b"] / r["a"])
+                intervals[r["metric"]].append((r["ci_low"], r["ci_high"]))
+    names = {
+        "tortuosity": "tip-path tortuosity L/D",
+        "sinuosity_corrected": "tip-path sinuosity (Benhamou 2004)",
+        "band_speed": f"tips' RMS speed in the noise band {band[0]:.2f}-{band[1]:.0f} Hz",
+    }
+    for metric, name in names.items():
+        worst = min(ratios[metric])
+        text = ", ".join(
+            f"{r:.2f} [{lo:.3g}, {hi:.3g}]"
+            for r, (lo, hi) in zip(ratios[metric], intervals[metric], strict=True)
+        )
+        held = all(lo > 0 for lo, _ in intervals[metric]) and worst >= FIG_4_3_MARGIN
+        rows.append(row(
+            f"{name}, with / without turbulence, trees {FIG_4_3_SEEDS} (ratio [95% interval of"
+            f" the difference]: {text})", worst,
+            f">= {FIG_4_3_MARGIN} for every tree, interval above 0", "Selino 2011 Fig. 4.3",
+            held,
+        ))  # fmt: skip
+    return rows
+
+
+def demo_wake():
+    """configs/demo.yaml run for 8 s: the largest k in its slices (the wake of the
+    aspen) settles; its value in u*^2 of the inflow against measured wakes."""
+    from treewind.config import event_peak_speed
+    from treewind.io.slices import read_slice
+    from treewind.parameters import profile
+    from treewind.physics.closure import friction_velocity
+
+    config = _config("demo", {"time.duration": 8.0})
+    run_dir = _simulated("demo", {"time.duration": 8.0}, "demo_8s")
+    times, peaks = [], []
+    for path in sorted((run_dir / "exr").glob("*.exr")):
+        channels, meta = read_slice(path)
+        times.append(meta["treewind:time"])
+        peaks.append(float(np.max(channels["k"])))
+    order = np.argsort(times, kind="stable")
+    t, k = np.asarray(times)[order], np.asarray(peaks)[order]
+    # both planes share a time: the larger of the two
+    t_unique = np.unique(t)
+    k_max = np.array([k[t == ti].max() for ti in t_unique])
+    ustar = friction_velocity(profile(config.wind.profile), event_peak_speed(config))
+    quarter = len(t_unique) // 4
+    last, before = k_max[-quarter:].mean(), k_max[-2 * quarter : -quarter].mean()
+    change = float(last / before - 1)
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    ax.plot(t_unique, k_max / ustar**2, "o-")
+    ax.axhspan(3, 6, color="0.9", label="canopy top, Raupach et al. 1996")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("largest k in the slices / u*^2")
+    ax.legend(fontsize=8)
+    plot = _save(fig, "demo_wake.png")
+    return [
+        row("demo aspen, 8 s: largest k in the wake, last quarter / the quarter before - 1",
+            change, "within +-0.15 (settled)", "issue 19", abs(change) <= 0.15, plot),
+        row("demo aspen: the settled largest k / u*^2 of the inflow", float(last / ustar**2),
+            "3-6 at a canopy top's shear layer (the first release: 105 and rising)",
+            "Raupach, Finnigan & Brunet 1996", None, plot),
+    ]  # fmt: skip
 
 
 def stand_sheltering():
@@ -453,8 +588,8 @@ def stand_tip_speeds(run_dir: Path, start: float = 1.0, window: float = 0.25):
     return ratio, float(speed[w, k]), float(local[k])
 
 
-FAST = (noise_spectrum, k_epsilon_decay, cantilever, demo_tree_frequency, windbreak)
-SLOW = (canopy_profile, windbreak_trees, tortuosity_with_and_without, stand_sheltering)
+FAST = (noise_spectrum, k_epsilon_decay, cantilever, demo_tree_frequency, surface_layer, windbreak)
+SLOW = (canopy_profile, windbreak_trees, tortuosity_with_and_without, demo_wake, stand_sheltering)
 
 
 def main() -> int:
@@ -465,12 +600,30 @@ def main() -> int:
         action="store_true",
         help="reuse complete runs of the same config in out/validation (analysis changes only)",
     )
+    parser.add_argument(
+        "--only",
+        help="comma-separated case names: run just those and print their rows (the report"
+        " is not written)",
+    )
     args = parser.parse_args()
     sys.path.insert(0, str(ROOT / "benchmarks"))
     import machine
 
     REUSE["enabled"] = args.reuse
     cases = FAST + (SLOW if args.slow else ())
+    if args.only:
+        known = {case.__name__: case for case in FAST + SLOW}
+        wanted = [name.strip() for name in args.only.split(",")]
+        unknown = [name for name in wanted if name not in known]
+        if unknown:
+            parser.error(f"unknown case {unknown[0]!r}; the cases: {', '.join(known)}")
+        for name in wanted:
+            t0 = time.perf_counter()
+            for r in known[name]():
+                verdict = "n/a" if r["pass"] is None else "pass" if r["pass"] else "FAIL"
+                print(f"{verdict:4}  {r['quantity']}: {r['value']} ({r['reference']})")
+            print(f"{name}: {time.perf_counter() - t0:.1f} s", flush=True)
+        return 0
     rows, timings = [], []
     for case in cases:
         t0 = time.perf_counter()

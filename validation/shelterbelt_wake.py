@@ -16,13 +16,16 @@ The belt: height H = 2 m, depth 1 m, filled with overlapping spheres on a lattic
 Its resistance comes from its optical porosity beta through the thin-screen closure
 k_r = (1 - beta) / beta^2, a common form for perforated screens: the belt's drag per
 unit volume is 1/2 rho (k_r / depth) |u| u, carried by drag points on a lattice of
-spacing s = h/2, each with C_d A = k_r s^3 / depth. The restorative
-force [Selino 2011, §3.4] relaxes the wake with a time scale of 6 s (about 15 H of travel at 5 m/s).
+spacing s = h/2, each with C_d A = k_r s^3 / depth. The wind has the run's default
+closure (`physics.closure`: k-epsilon's eddy viscosity, the belt's wake tke from its
+drag); the wake recovers by that mixing alone (the thesis's restorative force is off, as
+in a run by default). The inflow is uniform: no ground stress, the belt's own wake is
+the only turbulence.
 """
 
 import numpy as np
 
-from treewind.parameters import default_flip_parameters
+from treewind.parameters import default_flip_parameters, default_tke_parameters
 from treewind.physics.exchange import StillPorousBody
 from treewind.physics.flip import FlipWind
 from treewind.physics.wind import MeanWind, Profile
@@ -35,8 +38,9 @@ def wake(beta, steps=360):
     run; returns (distance from the belt's centre in H, u/u0)."""
     wind = MeanWind([0.0], [U0], Profile.uniform(), direction=0.0, gusts=None)
     params = default_flip_parameters(
-        origin=(0.0, -2.0, 0.0), size=(LENGTH, 4.0, 6 * H), cell=CELL, seed=0, restoring_time=6.0
-    )
+        origin=(0.0, -2.0, 0.0), size=(LENGTH, 4.0, 6 * H), cell=CELL, seed=0,
+        tke=default_tke_parameters(),
+    )  # fmt: skip
     spacing = CELL / 2
     xs = np.arange(X_BELT + spacing / 2, X_BELT + DEPTH, spacing)
     ys = np.arange(-2.0 + spacing / 2, 2.0, spacing)

@@ -21,7 +21,9 @@ resampling to a constant step length (they are defined for constant steps).
   steps, deg/s, mean and s.d. over the raw path (not resampled; planar);
 - direction autocorrelation: C(lag) = mean cos of the angle between step directions
   lag steps apart (resampled, planar); its first local minimum (lag in m) marks the
-  path's characteristic wavelength (NaN when C has none).
+  path's characteristic wavelength (NaN when C has none);
+- band speed: the RMS of the path's velocity in a frequency band (`band_speed`; the
+  noise band by default), m/s.
 """
 
 import numpy as np
@@ -187,6 +189,36 @@ def path_metrics(
     inner = np.flatnonzero((auto[1:-1] < auto[:-2]) & (auto[1:-1] < auto[2:]))
     out["autocorrelation_wavelength"] = float((inner[0] + 2) * q) if inner.size else float("nan")
     return out
+
+
+def band_speed(path: np.ndarray, t: np.ndarray, low: float, high: float) -> float:
+    """RMS speed of a path in the frequency band [low, high] Hz, m/s [issue 19: the
+    tips' velocity spectrum in the noise band, Selino 2011 Fig. 4.3].
+
+    The velocity (finite differences of path (n, 3) m at times t (n,) s, even steps
+    taken as their median) has its mean removed and a Hann window applied; its one-sided
+    periodogram, normalised so that it sums to the variance (the window's power
+    divided out), is summed over the band (clipped at the Nyquist frequency) and over
+    the three components. NaN for fewer than 16 samples or a band above Nyquist.
+    """
+    if len(t) < 17:
+        return float("nan")
+    h = float(np.median(np.diff(t)))
+    velocity = np.diff(path, axis=0) / h
+    velocity = velocity - velocity.mean(axis=0)
+    n = len(velocity)
+    window = np.hanning(n)
+    spectrum = np.abs(np.fft.rfft(velocity * window[:, None], axis=0)) ** 2
+    spectrum[1:] *= 2.0  # one-sided: the negative frequencies' share
+    if n % 2 == 0:
+        spectrum[-1] /= 2.0  # the Nyquist bin has no mirror
+    frequency = np.fft.rfftfreq(n, h)
+    top = min(high, 0.5 / h)
+    band = (frequency >= low) & (frequency <= top)
+    if low >= top or not band.any():
+        return float("nan")
+    variance = spectrum[band].sum() / (n * np.sum(window**2))
+    return float(np.sqrt(variance))
 
 
 def summarise(values: np.ndarray, seed: int = 0, resamples: int = 2000) -> dict[str, float]:

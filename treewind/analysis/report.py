@@ -10,6 +10,7 @@ import numpy as np
 from treewind.analysis import plots
 from treewind.analysis.stats import (
     METRICS,
+    NOISE_BAND,
     compare,
     path_summary,
     per_path,
@@ -71,6 +72,7 @@ def analyze(
     select: str = "tips",
     trees: list[int] | None = None,
     units: str = "m",
+    band: tuple = NOISE_BAND,
 ) -> dict:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -79,11 +81,12 @@ def analyze(
     for source in sources:
         tracks, extras = load_source(source, start, end, select, trees, units)
         label = _label(source, used)
-        v = per_path(tracks)
+        v = per_path(tracks, band)
         entry = {
             "source": str(source),
             "paths": tracks.count,
             "window_s": [float(tracks.t[0]), float(tracks.t[-1])],
+            "band_hz": [float(band[0]), float(band[1])],
             "metrics": path_summary(tracks, v),
         }
         if extras is not None:

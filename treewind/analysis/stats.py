@@ -4,7 +4,7 @@ comparisons of sources with the difference of medians and its bootstrap interval
 
 import numpy as np
 
-from treewind.analysis.paths import path_metrics, summarise
+from treewind.analysis.paths import band_speed, path_metrics, summarise
 from treewind.analysis.tracks import Tracks
 from treewind.io.cache import Run
 
@@ -20,13 +20,21 @@ METRICS = (
     "dc_mean",
     "dc_sd",
     "autocorrelation_wavelength",
+    "band_speed",
     "length",
 )
 
+#: default band of `band_speed`, Hz: the thesis's noise band [Selino 2011, §4]
+NOISE_BAND = (1.6, 7.0)
 
-def per_path(tracks: Tracks) -> dict[str, np.ndarray]:
-    """metric -> (k,) values over the paths."""
-    rows = [path_metrics(tracks.position[:, i], tracks.t, tracks.wind) for i in range(tracks.count)]
+
+def per_path(tracks: Tracks, band: tuple = NOISE_BAND) -> dict[str, np.ndarray]:
+    """metric -> (k,) values over the paths; band (Hz) of the band speed."""
+    rows = []
+    for i in range(tracks.count):
+        row = path_metrics(tracks.position[:, i], tracks.t, tracks.wind)
+        row["band_speed"] = band_speed(tracks.position[:, i], tracks.t, *band)
+        rows.append(row)
     return {m: np.array([r[m] for r in rows]) for m in METRICS}
 
 

@@ -24,8 +24,11 @@ from treewind.cli.base import InputError, cli, reports_input_errors
 @click.option("--tree", "trees", type=int, multiple=True, help="Only this tree (repeatable).")
 @click.option("--units", default="m", show_default=True, type=click.Choice(["m", "cm", "mm"]),
               help="Units of the positions in CSV tracks.")  # fmt: skip
+@click.option("--band", nargs=2, type=float, default=(1.6, 7.0), show_default=True,
+              metavar="LOW HIGH", help="Frequency band in Hz of the tips' band speed (the"
+              " RMS of their velocity in it; default the thesis's noise band).")  # fmt: skip
 @reports_input_errors
-def analyze(sources, out_dir, start, end, select, trees, units):
+def analyze(sources, out_dir, start, end, select, trees, units, band):
     """Tortuosity of motion paths, sheltering and wind loads, with plots.
 
     Each SOURCE is a run folder written by 'treewind simulate', a CSV of recorded
@@ -44,7 +47,14 @@ def analyze(sources, out_dir, start, end, select, trees, units):
     if out_dir is None:
         first = Path(sources[0])
         out_dir = first / "analysis" if len(sources) == 1 and first.is_dir() else Path("analysis")
-    report = run_analysis(list(sources), out_dir, start, end, select, list(trees) or None, units)
+    low, high = band
+    if not (np.isfinite(low) and np.isfinite(high) and 0 <= low < high):
+        raise InputError(
+            f"--band {low:g} {high:g}: give two finite frequencies in Hz, 0 <= LOW < HIGH."
+        )
+    report = run_analysis(
+        list(sources), out_dir, start, end, select, list(trees) or None, units, (low, high)
+    )
     for label, entry in report.items():
         if label == "comparisons":
             continue

@@ -7,7 +7,13 @@ from pathlib import Path
 import click
 
 from treewind.cli.base import InputError, cli, reports_input_errors
-from treewind.config import NoiseConfig, TimeConfig, TreewindConfig, noise_problems
+from treewind.config import (
+    STANDALONE_MIN_FREQ,
+    NoiseConfig,
+    TimeConfig,
+    TreewindConfig,
+    noise_problems,
+)
 
 # The defaults are the config schema's (`noise:` and `time.fps`, `seed`).
 _NOISE = NoiseConfig.model_fields
@@ -31,7 +37,7 @@ _FPS = TimeConfig.model_fields["fps"].default
 )
 @click.option(
     "--min-freq",
-    default=_NOISE["min_freq"].default,
+    default=STANDALONE_MIN_FREQ,
     show_default=True,
     type=float,
     help="Lower band edge in Hz; the FLIP grid carries lower frequencies.",

@@ -30,7 +30,9 @@ from treewind.config.run import (
     TreewindConfig,
     combination_problems,
     dump_resolved,
+    event_peak_speed,
     load_config,
+    noise_band,
     parse_config,
 )
 from treewind.config.time_domain import MAX_CELLS, DomainConfig, TimeConfig
@@ -48,6 +50,7 @@ from treewind.config.trees import (
     WeberPennSource,
 )
 from treewind.config.wind import (
+    STANDALONE_MIN_FREQ,
     GustConfig,
     LogProfile,
     NoiseConfig,
@@ -62,6 +65,9 @@ from treewind.config.wind import (
 
 __all__ = [
     "noise_problems",
+    "noise_band",
+    "event_peak_speed",
+    "STANDALONE_MIN_FREQ",
     "MAX_CELLS",
     "BranchesConfig",
     "CacheOutput",

@@ -14,7 +14,13 @@ from treewind.config.base import StrictModel
 from treewind.config.output import OutputConfig
 from treewind.config.time_domain import DomainConfig, TimeConfig
 from treewind.config.trees import BranchesConfig, CouplingConfig, StandConfig, TreeSource
-from treewind.config.wind import NoiseConfig, TurbulenceConfig, WindConfig, noise_problems
+from treewind.config.wind import (
+    STANDALONE_MIN_FREQ,
+    NoiseConfig,
+    TurbulenceConfig,
+    WindConfig,
+    noise_problems,
+)
 from treewind.config.yaml_errors import validate_yaml
 from treewind.errors import TreewindInputError
 
@@ -48,10 +54,38 @@ class TreewindConfig(StrictModel):
         return self
 
 
+def event_peak_speed(config: TreewindConfig) -> float:
+    """The event's largest speed at the reference height, m/s (its keys; gusts not
+    counted). The noise's band and texel follow it: a property of the event, not of
+    the run's length, so a run stopped early or extended gives the same frames."""
+    return float(max(key.speed for key in config.wind.event))
+
+
+def noise_band(config: TreewindConfig) -> tuple[float, float] | None:
+    """The run's noise band (Hz): (noise.min_freq, noise.max_freq) when set; by default,
+    with the FLIP wind, from the grid's cutoff U / (2 cell) at the event's peak speed
+    (the noise carries only what the grid cannot, issue 19; `event_peak_speed`), and
+    None when that cutoff
+    leaves no frequency of the texture below max_freq (the grid holds the whole band:
+    no noise); with a prescribed wind from the standalone edge."""
+    n = config.noise
+    if n.min_freq is not None:
+        return n.min_freq, n.max_freq
+    if config.wind.model != "flip":
+        return STANDALONE_MIN_FREQ, n.max_freq
+    cutoff = event_peak_speed(config) / (2.0 * config.domain.cell)
+    if cutoff >= n.max_freq or noise_problems(n, n.fps, cutoff):
+        return None
+    return cutoff, n.max_freq
+
+
 def combination_problems(config: TreewindConfig) -> list[tuple[tuple, str]]:
     """Values that are each valid but impossible together: [(location, message)]."""
+    band = noise_band(config)
     problems = [
-        (("noise", key), message) for key, message in noise_problems(config.noise, config.noise.fps)
+        (("noise", key), message)
+        for key, message in noise_problems(config.noise, config.noise.fps, band and band[0])
+        if band is not None or key != "min_freq"
     ]
     if config.coupling.two_way and config.wind.model == "prescribed":
         problems.append(

@@ -89,16 +89,24 @@ class WindConfig(StrictModel):
     gusts: GustConfig | None = Field(
         None, description="Random gusts on top of the event; none by default."
     )
-    restoring_time: float = Field(
-        2.0,
+    restoring_time: float | None = Field(
+        None,
         gt=0,
-        description="Time scale in s relaxing slow particles toward the mean flow"
-        " [Selino 2011, §3.4].",
+        description="Time scale in s relaxing slow air toward the mean flow [Selino 2011,"
+        " §3.4]; none (the default): off, the eddy viscosity mixes wakes back.",
     )
     ground_drag: bool = Field(
         True,
-        description="With a log profile, the rough ground's drag holds the first layer at"
-        " the log law (the coarse wind has no eddy viscosity to do it).",
+        description="With a log profile, the surface layer's stress: the rough ground's wall"
+        " stress on the first layer and, with the eddy viscosity, the same stress entering"
+        " through the sky (Richards & Hoxey 1993), which hold the inflow's log layer.",
+    )
+    eddy_viscosity: bool = Field(
+        True,
+        description="k-epsilon as the resolved wind's sub-grid model: eddy viscosity"
+        " nu_t = C_mu k^2/eps diffusing the grid's momentum, transport of k and eps, the"
+        " branches' wake tke (issue 19). false: the thesis's coarse wind, closed only by"
+        " the particle transfers' numerical diffusion.",
     )
     transfer: Literal["flip", "apic"] = Field(
         "flip", description="Particle-grid transfer: flip (FLIP/PIC blend) or apic (affine)."
@@ -134,6 +142,15 @@ class WindConfig(StrictModel):
 # --- turbulence and noise -----------------------------------------------------------
 
 
+class CanopySourcesConfig(StrictModel):
+    """The branches' drag in the k and eps equations [Sanz 2003; Katul et al. 2004]."""
+
+    beta_p: float = Field(1.0, ge=0, description="Wake production of mean kinetic energy.")
+    beta_d: float = Field(5.03, ge=0, description="Shortcut of the cascade (Sanz 2003).")
+    c_eps4: float = Field(0.78, ge=0, description="C_eps4 of the eps source (Sanz 2003).")
+    c_eps5: float = Field(0.78, ge=0, description="C_eps5 of the eps sink (Sanz 2003).")
+
+
 class TurbulenceConfig(StrictModel):
     enabled: bool = Field(
         True, description="Synthesise sub-grid turbulence U = u + alpha sqrt(k) V."
@@ -165,6 +182,25 @@ class TurbulenceConfig(StrictModel):
         ge=0,
         description="Noise gain alpha; sqrt(2/3) gives variance 2k/3 per axis.",
     )
+    sigma_k: float = Field(1.0, gt=0, description="Turbulent Prandtl number of k.")
+    sigma_eps: float | None = Field(
+        None,
+        gt=0,
+        description="Turbulent Prandtl number of eps; default kappa^2/((C_eps2 - C_eps1)"
+        " sqrt(C_mu)) = 1.17, the value that holds a log layer (Richards & Hoxey 1993).",
+    )
+    max_length_scale: float | None = Field(
+        None,
+        gt=0,
+        description="Largest turbulence length C_mu^(3/4) k^(3/2)/eps aloft in m; none: only"
+        " the ground's bound kappa (z + z0).",
+    )
+    canopy: CanopySourcesConfig = Field(default_factory=lambda: CanopySourcesConfig())
+
+
+#: Lower band edge of a texture made without a grid (`treewind noise`, a prescribed
+#: wind), Hz [Selino 2011, §4: 1.6-7 Hz].
+STANDALONE_MIN_FREQ = 1.6
 
 
 class NoiseConfig(StrictModel):
@@ -172,29 +208,48 @@ class NoiseConfig(StrictModel):
     fps: float | None = Field(
         None, gt=0, description="Sample rate of the texture in Hz; default time.fps."
     )
-    min_freq: float = Field(
-        1.6, ge=0, description="Lower band edge in Hz (the FLIP grid carries lower)."
+    min_freq: float | None = Field(
+        None,
+        ge=0,
+        description="Lower band edge in Hz. Default: with wind.model flip, the grid's cutoff"
+        " U/(2 cell) at the event's peak speed (the grid carries lower frequencies, and the"
+        " noise only what it cannot; no noise when the cutoff is above max_freq); with a"
+        f" prescribed wind, and for `treewind noise`, {STANDALONE_MIN_FREQ} Hz.",
     )
     max_freq: float = Field(7.0, gt=0, description="Upper band edge in Hz.")
     kappa: float = Field(1.0, ge=0, description="Length scale kappa of eq. 3.9 in m.")
     mean_wind: float = Field(1.0, gt=0, description="u_mean of eq. 3.9 in m/s.")
-    texels_per_frame: float = Field(1.0, gt=0, description="Sampler speed through the texture.")
+    texels_per_frame: float = Field(
+        1.0, gt=0, description="Sampler speed through the texture (sampling: independent)."
+    )
+    sampling: Literal["coherent", "independent"] = Field(
+        "coherent",
+        description="coherent: the texture is a frozen field carried by the resolved wind,"
+        " so nearby twigs share a gust; independent: the thesis's own straight path through"
+        " the texture for each segment [Selino 2011, App. A].",
+    )
 
     @model_validator(mode="after")
     def _band(self) -> NoiseConfig:
-        if not self.max_freq > self.min_freq:
+        if self.min_freq is not None and not self.max_freq > self.min_freq:
             raise ValueError(
                 f"max_freq ({self.max_freq} Hz) must be greater than min_freq ({self.min_freq} Hz)"
             )
         return self
 
 
-def noise_problems(noise: NoiseConfig, fps: float) -> list[tuple[str, str]]:
+def noise_problems(
+    noise: NoiseConfig, fps: float, min_freq: float | None = None
+) -> list[tuple[str, str]]:
     """(key, message) for a band the texture cannot hold at sample rate fps (Hz): above
     the Nyquist frequency fps / 2, or holding no frequency of the size x size grid (the
     radial frequencies |(f_x, f_y)|, f on the DFT grid of spacing fps / size, 0
-    excluded, as `treewind.physics.noise.band_mask` builds them)."""
+    excluded, as `treewind.physics.noise.band_mask` builds them). min_freq: the band's
+    lower edge when noise.min_freq leaves it to the run (default the standalone one)."""
     import numpy as np
+
+    if min_freq is None:
+        min_freq = noise.min_freq if noise.min_freq is not None else STANDALONE_MIN_FREQ
 
     nyquist = fps / 2
     if noise.max_freq > nyquist:
@@ -208,12 +263,12 @@ def noise_problems(noise: NoiseConfig, fps: float) -> list[tuple[str, str]]:
     f1d = np.fft.fftfreq(noise.size, d=1.0 / fps)
     for fx in np.unique(np.abs(f1d)):  # a row of the radial grid at a time
         f = np.hypot(fx, f1d)
-        if np.any((f >= noise.min_freq) & (f <= noise.max_freq) & (f > 0)):
+        if np.any((f >= min_freq) & (f <= noise.max_freq) & (f > 0)):
             return []
     return [
         (
             "min_freq",
-            f"the band [{noise.min_freq}, {noise.max_freq}] Hz holds no frequency of a"
+            f"the band [{min_freq:g}, {noise.max_freq}] Hz holds no frequency of a"
             f" {noise.size} x {noise.size} texture at {fps:g} Hz (spacing"
             f" {fps / noise.size:g} Hz); widen the band or raise noise.size",
         )

@@ -67,6 +67,11 @@ SERIAL_SECONDS_PER_ITEM = {
     "noise": 38e-9,
     "articulated": 780e-9,
     "independent": 950e-9,
+    "closure_faces": 15e-9,
+    "closure_cells": 5e-9,
+    "scale_particle_tke": 6e-9,
+    "canopy_sources": 6e-9,
+    "length_limit": 8e-9,
 }
 
 POLICIES = ("auto", "serial", "parallel")

@@ -99,11 +99,16 @@ def advance_k_eps(tke, q, dt, c_mu, c1, c2, k_floor, eps_floor, production_thres
 
 
 @njit(cache=True, parallel=True)
-def cell_strain(u, v, w, r, y_periodic, h, out):
+def cell_strain(u, v, w, r, y_periodic, h, z0, out):
     """Q = sum_{i != j} S_ij^2 (1/s^2) at the cell centres, (nx, ny, nz) written to out.
 
     The cell-centred velocity (face means) is differenced over +- r cells (r >= 1,
     int), one-sided where the stencil leaves the box (wrapping in y when periodic).
+    z0 > 0 (m, a rough ground's roughness length): the vertical derivatives of u and v
+    treat them as linear in ln z (z above the ground), du/dz = (u_a - u_b) / (z
+    ln(z_a / z_b)): exact in a log layer, where the central difference over the first
+    cells overestimates the shear (by 21% at 1.5 cells up, which the budget's
+    production squares); it tends to the central difference a few cells up.
     """
     nx, ny, nz = out.shape
     for i in prange(nx):
@@ -128,8 +133,13 @@ def cell_strain(u, v, w, r, y_periodic, h, out):
                 dw_dy = 0.5 * (w[i, j1, k] + w[i, j1, k + 1] - w[i, j0, k] - w[i, j0, k + 1])
                 du_dy = du_dy / (dyj * h) if dyj > 0 else 0.0
                 dw_dy = dw_dy / (dyj * h) if dyj > 0 else 0.0
-                du_dz = du_dz / (dzk * h) if dzk > 0 else 0.0
-                dv_dz = dv_dz / (dzk * h) if dzk > 0 else 0.0
+                if dzk > 0 and z0 > 0.0:
+                    span = (k + 0.5) * h * np.log((k1 + 0.5) / (k0 + 0.5))
+                    du_dz = du_dz / span
+                    dv_dz = dv_dz / span
+                else:
+                    du_dz = du_dz / (dzk * h) if dzk > 0 else 0.0
+                    dv_dz = dv_dz / (dzk * h) if dzk > 0 else 0.0
                 dv_dx = dv_dx / (dxi * h) if dxi > 0 else 0.0
                 dw_dx = dw_dx / (dxi * h) if dxi > 0 else 0.0
                 s_xy = 0.5 * (du_dy + dv_dx)

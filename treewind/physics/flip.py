@@ -33,6 +33,7 @@ from treewind.kernels.transfer import (
     sort_into_cells,
 )
 from treewind.kernels.turbulence import cell_mean_tke, sample_cell_pairs, sample_cells
+from treewind.physics.closure import ClosureParameters, SubgridClosure
 from treewind.physics.exchange import DragPoints, GridExchange, sheltered_faces
 from treewind.physics.grid_forces import ground_drag, restore
 from treewind.physics.particles import ParticleStore, neighbour_means, thin_crowded
@@ -55,9 +56,12 @@ class FlipParameters:
     flip_ratio: float
     pressure_rtol: float  #: relative residual at which the projection stops
     restoring_time: float  #: s [Selino 2011, §3.4]; inf: no restorative force
-    ground_drag: bool  #: the rough ground's wall model (log profiles only)
+    ground_drag: bool  #: the rough ground's wall stress (and the sky's; log profiles only)
     tke: TkeParameters | None  #: aeolian k-epsilon on the particles, or none
     seed: int
+    #: k-epsilon as the resolved flow's sub-grid model (`physics.closure`), or None: the
+    #: thesis's coarse wind (no eddy viscosity; the ground relaxed toward the log law)
+    closure: ClosureParameters | None = None
 
 
 #: A cell with fewer than this times the target particle count is refilled ...
@@ -102,6 +106,15 @@ class FlipWind(Wind):
             raise ValueError("a two-way FlipWind needs the segments' drag points and drag law")
         self.clock = clock if clock is not None else StageClock()
         self.has_budget = params.tke is not None
+        self.closure = (
+            SubgridClosure(params.closure, params.ground_drag)
+            if params.closure is not None
+            else None
+        )
+        # the last exchange's drag points and their sheltered wind (P, 3), for the
+        # canopy sources of the closure
+        self.canopy_points = None
+        self._point_wind = None
         h = params.cell
         self.h = h
         self.origin = np.asarray(params.origin, dtype=np.float64)
@@ -377,8 +390,10 @@ class FlipWind(Wind):
                     (self.u, self.v, self.w), spread_force, spread_rate, strict=True
                 )
             ]
-            velocity = points.segment_mean(ex.sample(*sheltered, at))
+            point_wind = ex.sample(*sheltered, at)
+            velocity = points.segment_mean(point_wind)
             self._exchange_points = at
+            self._point_wind = point_wind
         if not self.has_budget:
             return WindSample(velocity, np.zeros(m), np.zeros(m))
         tke = points.segment_mean(self._sample_tke(at))
@@ -397,10 +412,16 @@ class FlipWind(Wind):
         to the faces from the wind step's drag points and taken from the air."""
         ex, at = self.grid_exchange, self._exchange_points
         before = ex.momentum(self.u, self.v, self.w)
-        spread = ex.spread(at, self.points.per_point(reaction))
+        per_point = self.points.per_point(reaction)
+        spread = ex.spread(at, per_point)
         for grid, g in zip((self.u, self.v, self.w), spread, strict=True):
             grid -= (dt / ex.cell_mass) * g
         self.momentum_lost += before - ex.momentum(self.u, self.v, self.w)
+        if self.closure is not None and self.has_budget:
+            # for the canopy sources: each point's drag and its air's speed
+            self._canopy_force = np.linalg.norm(per_point, axis=1)
+            self._canopy_speed = np.linalg.norm(self._point_wind, axis=1)
+            self.canopy_points = at
 
     def slice(self, points: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray, str]:
         tke = np.zeros((len(points), 2))
@@ -468,9 +489,16 @@ class FlipWind(Wind):
             self._apply_reaction(reaction, dt)
             self._exchange_points = None
             clock.lap("coupling")
-        # --- grid forces: restorative force, the ground's drag ---
-        restore(self.u, self.inflow(self._cell_z, t)[:, 0], dt, self.params.restoring_time)
-        if self.params.ground_drag:
+        # --- grid forces: restorative force, the closure (or the ground's drag) ---
+        if np.isfinite(self.params.restoring_time):
+            restore(self.u, self.inflow(self._cell_z, t)[:, 0], dt, self.params.restoring_time)
+        nu = None
+        if self.closure is not None:
+            nu = self.closure.viscosity(self, t)
+            self.closure.surface_stresses(self, t, dt)
+            self._boundaries(t + dt)
+            self.closure.diffuse_momentum(self, nu, dt)
+        elif self.params.ground_drag:
             z1 = float(self._cell_z[0] - self.origin[2])
             target = float(self.inflow(self._cell_z[:1], t)[0, 0])
             ground_drag(self.u, self.mean_wind.profile, z1, target, dt)
@@ -489,7 +517,26 @@ class FlipWind(Wind):
         # --- aeolian tke (DESIGN §1 stage 4) ---
         if self.params.tke is not None:
             advance_aeolian(self, self.params.tke, dt)
+            if self.closure is not None:
+                self._close_tke(nu, dt)
             clock.lap("tke")
+
+    def _close_tke(self, nu: np.ndarray, dt: float) -> None:
+        """Steps 4-6 of `physics.closure` on the particles' k and eps."""
+        closure, profile = self.closure, self.mean_wind.profile
+        log_layer = (
+            closure.surface_layer
+            and profile.kind == "log"
+            and self.params.tke.inflow == "equilibrium"
+        )
+        closure.transport_tke(self, nu, dt, log_layer)
+        canopy_length = None
+        if self.canopy_points is not None:
+            canopy_length = closure.canopy_sources(
+                self, self.canopy_points, self._canopy_force, self._canopy_speed, dt
+            )
+            self.canopy_points = None
+        closure.limit_length(self, canopy_length)
 
     def _grid_to_particles_and_advect(self, saved: tuple, dt: float) -> None:
         """G2P (FLIP/PIC blend from the saved pre-projection grid, or APIC) and RK2

@@ -226,11 +226,92 @@ class NoiseSampler:
         return out
 
 
-def synthesised_wind(mean, tke, alpha: float, sampler: NoiseSampler, frame: float):
+def synthesised_wind(mean, tke, alpha: float, noise: np.ndarray):
     """Stage 7: U = u + alpha sqrt(k) V at every segment [Selino 2011, §3.2]; mean (m, 3)
-    m/s, tke (m,) m^2/s^2, V read by `sampler` at the (fractional) frame. (m, 3) m/s."""
+    m/s, tke (m,) m^2/s^2 (the share the noise carries), V (m, 3) the texture's sample
+    (`NoiseSampler` or `CoherentNoiseSampler`). (m, 3) m/s."""
     wind = mean.copy()
     if alpha > 0.0:
         gain = alpha * np.sqrt(tke)
-        wind += gain[:, None] * sampler.sample(frame)
+        wind += gain[:, None] * noise
     return wind
+
+
+#: Kolmogorov's constant of the energy spectrum E(kappa) = C_K eps^(2/3) kappa^(-5/3)
+#: (Pope 2000, §6.5: C_K = 1.5).
+KOLMOGOROV_CONSTANT = 1.5
+
+
+def subgrid_tke(k: np.ndarray, eps: np.ndarray, cell: float) -> np.ndarray:
+    """The part of k in eddies smaller than the grid can hold, (m,) m^2/s^2 [issue 19].
+
+    The grid's cutoff is kappa_c = pi / h (a wave of length 2h, the shortest the MAC
+    grid carries; in time, U / (2h) for eddies passing at U). Above it the inertial
+    range E = C_K eps^(2/3) kappa^(-5/3) holds k_sgs = integral_{kappa_c}^inf E =
+    (3/2) C_K (eps h / pi)^(2/3): the energy wavelet turbulence gives its sub-grid
+    bands from the same spectrum (Kim, Thuerey, James & Gross 2008). The rest of k is
+    in eddies the grid resolves (or damps with nu_t): the noise carries min(k, k_sgs).
+    """
+    k = np.asarray(k, dtype=np.float64)
+    eps = np.maximum(np.asarray(eps, dtype=np.float64), 0.0)
+    share = 1.5 * KOLMOGOROV_CONSTANT * (eps * cell / np.pi) ** (2.0 / 3.0)
+    return np.minimum(k, share)
+
+
+def grid_cutoff_frequency(speed: float, cell: float) -> float:
+    """U / (2h), Hz: the frequency of the shortest wave the grid holds passing at U."""
+    return speed / (2.0 * cell)
+
+
+class CoherentNoiseSampler:
+    """V at the segments read from the texture as a frozen field the air carries
+    [issue 19]: nearby twigs share a gust, distant ones do not.
+
+    The texture is laid over space with texel size `texel` m (U_ref / fps: at the mean
+    wind, one texel a frame, so its band [f1, f2] Hz is a band of wavelengths U_ref / f
+    and a twig in the wind U reads it at f U / U_ref, Taylor's frozen turbulence). A
+    segment at x (3,) m reads it at s = P (x - xi) / texel + offset, xi the drift of
+    the air at the segment since t = 0 (the integral of its resolved wind, the state),
+    P (2, 3) the plane spanned by the wind direction e1 and e2 = (e_cross + e_z) / sqrt 2.
+    A 2D texture over 3D space leaves one direction unresolved: points apart along
+    e1 x e2 (the diagonal of the cross-wind plane) read the same texel.
+
+    drift: (n, 3) m, xi at the start of the current wind step
+    """
+
+    def __init__(self, texture, count: int, direction_deg: float, texel: float, seed=0):
+        velocity = texture.velocity if isinstance(texture, NoiseTexture) else texture
+        self.texture = np.ascontiguousarray(velocity, dtype=np.float32)
+        self.texel = float(texel)
+        a = np.deg2rad(direction_deg)
+        e1 = np.array([np.cos(a), np.sin(a), 0.0])
+        cross = np.array([-np.sin(a), np.cos(a), 0.0])
+        e2 = (cross + np.array([0.0, 0.0, 1.0])) / np.sqrt(2.0)
+        self.plane = np.stack([e1, e2])  #: (2, 3)
+        m = self.texture.shape[0]
+        self.offset = np.random.default_rng(seed).uniform(0.0, m, size=2)  #: (2,) texels
+        self.drift = np.zeros((count, 3))
+        self._still = np.zeros((count, 2))
+
+    @property
+    def count(self) -> int:
+        return self.drift.shape[0]
+
+    def coordinates(self, position: np.ndarray, since: float, wind: np.ndarray) -> np.ndarray:
+        """(n, 2) texels: where segments at position (n, 3) m read the texture, `since`
+        s into a wind step in which the air at them moves at wind (n, 3) m/s."""
+        carried = self.drift + since * wind
+        return (position - carried) @ self.plane.T / self.texel + self.offset
+
+    def sample(self, position, since: float, wind, out: np.ndarray | None = None) -> np.ndarray:
+        """V at the segments: (n, 3) float32 (`coordinates` for the arguments)."""
+        if out is None:
+            out = np.empty((self.count, 3), dtype=np.float32)
+        start = np.ascontiguousarray(self.coordinates(position, since, wind))
+        with threads_for("noise", self.count):
+            sample_along_trajectories(self.texture, start, self._still, 0.0, out)
+        return out
+
+    def advance(self, wind: np.ndarray, dt: float) -> None:
+        """The end of a wind step of dt s in the wind (n, 3) m/s: the drift moves on."""
+        self.drift += dt * wind

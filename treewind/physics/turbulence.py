@@ -87,7 +87,8 @@ def particle_strain(flip, params: TkeParameters) -> np.ndarray:
         cells = np.empty(flip.shape)
         r = max(1, int(round(params.strain_radius)))
         with threads_for("cell_strain", cells.size):
-            cell_strain(flip.u, flip.v, flip.w, r, flip.y_periodic, flip.h, cells)
+            z0 = flip.closure.wall_z0(flip) if flip.closure is not None else 0.0
+            cell_strain(flip.u, flip.v, flip.w, r, flip.y_periodic, flip.h, z0, cells)
         with threads_for("sample_cells", n):
             sample_cells(cells, flip.position, flip.origin, flip.h, flip.y_periodic, q)
         return q

@@ -1,0 +1,138 @@
+"""Kernels of the sub-grid closure: k-epsilon acting on the resolved flow [issue 19;
+`treewind.physics.closure`].
+
+- `eddy_viscosity`: nu_t = C_mu k^2 / eps at the cell centres, bounded by Durbin's
+  (1996) realizability time scale.
+- `cell_diffusion`: one explicit step of d f / dt = div(D grad f) for a cell-centred
+  field (the cells' mean k or eps). (The faces' momentum diffusion is numpy,
+  `physics.closure.face_laplacian`: whole-array flux differences.)
+- `scale_particle_tke`: each particle's k and eps multiplied by its cell's ratio (the
+  transport on the grid handed back to the particles, which carry k and eps).
+- `canopy_tke_sources`: the wake production and the cascade shortcut of the branches'
+  drag [Sanz 2003], implicit over the step, per particle from its cell's rates.
+
+Cell fields (nx, ny, nz); particles' tke (n, 2) [k m^2/s^2, eps m^2/s^3].
+"""
+
+import numpy as np
+from numba import njit, prange
+
+
+@njit(cache=True, parallel=True)
+def eddy_viscosity(k, eps, q, c_mu, out):
+    """nu_t = C_mu k T at the cell centres, out (nx, ny, nz) m^2/s.
+
+    k, eps (nx, ny, nz): the cells' mean k (m^2/s^2) and eps (m^2/s^3); q (nx, ny, nz)
+    1/s^2 the off-diagonal strain sum Q = sum_{i != j} S_ij^2 (S = sqrt(2 Q) its
+    magnitude). T = min(k / eps, 0.6 / (sqrt(6) C_mu S)): Durbin's (1996) bound on the
+    turbulence time scale, which keeps the modelled normal stresses 2k/3 - 2 nu_t S_ii
+    from turning negative in a strong strain (a stagnation point, a tree's leading
+    edge), where the plain k^2/eps would overshoot.
+    """
+    nx, ny, nz = out.shape
+    bound = 0.6 / (np.sqrt(6.0) * c_mu)
+    for i in prange(nx):
+        for j in range(ny):
+            for kk in range(nz):
+                tau = k[i, j, kk] / eps[i, j, kk]
+                s = np.sqrt(2.0 * q[i, j, kk])
+                if s * tau > bound:
+                    tau = bound / s
+                out[i, j, kk] = c_mu * k[i, j, kk] * tau
+
+
+@njit(cache=True, parallel=True)
+def cell_diffusion(f, diffusivity, y_periodic, top_ratio, scale, out):
+    """out = scale * div(D grad f) for a cell-centred field f (nx, ny, nz), D the
+    diffusivity at the cell centres (m^2/s; the mean of two cells at their face),
+    scale = dt / h^2. No flux through the inflow, outflow, ground and slip walls; at the
+    sky the ghost value above the top cell is top_ratio x its value (1: no flux; the log
+    layer's eps ~ 1/z: z / (z + h)). Stable for scale * max(D) <= 1/6."""
+    nx, ny, nz = f.shape
+    for i in prange(nx):
+        for j in range(ny):
+            for k in range(nz):
+                here = f[i, j, k]
+                dh = diffusivity[i, j, k]
+                total = 0.0
+                if i > 0:
+                    total += 0.5 * (dh + diffusivity[i - 1, j, k]) * (f[i - 1, j, k] - here)
+                if i < nx - 1:
+                    total += 0.5 * (dh + diffusivity[i + 1, j, k]) * (f[i + 1, j, k] - here)
+                if y_periodic or j > 0:
+                    jm = (j - 1) % ny
+                    total += 0.5 * (dh + diffusivity[i, jm, k]) * (f[i, jm, k] - here)
+                if y_periodic or j < ny - 1:
+                    jp = (j + 1) % ny
+                    total += 0.5 * (dh + diffusivity[i, jp, k]) * (f[i, jp, k] - here)
+                if k > 0:
+                    total += 0.5 * (dh + diffusivity[i, j, k - 1]) * (f[i, j, k - 1] - here)
+                if k < nz - 1:
+                    total += 0.5 * (dh + diffusivity[i, j, k + 1]) * (f[i, j, k + 1] - here)
+                else:
+                    total += dh * (top_ratio - 1.0) * here
+                out[i, j, k] = scale * total
+
+
+@njit(cache=True, inline="always")
+def _cell_of(position, p, origin, h, nx, ny, nz):
+    i = min(max(int(np.floor((position[p, 0] - origin[0]) / h)), 0), nx - 1)
+    j = min(max(int(np.floor((position[p, 1] - origin[1]) / h)), 0), ny - 1)
+    k = min(max(int(np.floor((position[p, 2] - origin[2]) / h)), 0), nz - 1)
+    return i, j, k
+
+
+@njit(cache=True, parallel=True)
+def scale_particle_tke(position, tke, origin, h, ratio, k_floor, eps_floor):
+    """tke (n, 2) [k, eps] of each particle times its cell's ratio (nx, ny, nz, 2),
+    in place, kept above the floors; particles outside the box count in the nearest
+    cell (as `cell_mean_tke` counts them)."""
+    nx, ny, nz = ratio.shape[0], ratio.shape[1], ratio.shape[2]
+    for p in prange(position.shape[0]):
+        i, j, k = _cell_of(position, p, origin, h, nx, ny, nz)
+        tke[p, 0] = max(tke[p, 0] * ratio[i, j, k, 0], k_floor)
+        tke[p, 1] = max(tke[p, 1] * ratio[i, j, k, 1], eps_floor)
+
+
+@njit(cache=True, parallel=True)
+def canopy_tke_sources(position, tke, origin, h, wake, sink, dt, c_eps4, c_eps5):
+    """The canopy source terms of the k and eps equations over dt, per particle from its
+    cell's rates, in place in tke (n, 2) [Sanz 2003, eqs. 8-9; Katul et al. 2004]:
+
+        dk/dt   = beta_p C_d a U^3 - beta_d C_d a U k        = W - R k
+        deps/dt = (eps / k) (C_eps4 W - C_eps5 R k)          = C_eps4 (eps/k) W - C_eps5 R eps
+
+    wake (nx, ny, nz) m^2/s^3 = W, the wake production; sink (nx, ny, nz) 1/s = R, the
+    shortcut of the cascade (both already times beta_p, beta_d). Integrated with the
+    production explicit and the sinks implicit (k, eps stay positive at any dt): k' =
+    (k + dt W) / (1 + dt R), eps' = (eps + dt C_eps4 (eps / k) W) / (1 + dt C_eps5 R).
+    """
+    nx, ny, nz = wake.shape
+    for p in prange(position.shape[0]):
+        i, j, k = _cell_of(position, p, origin, h, nx, ny, nz)
+        produced = wake[i, j, k]
+        rate = sink[i, j, k]
+        if produced == 0.0 and rate == 0.0:
+            continue
+        k0, e0 = tke[p, 0], tke[p, 1]
+        tke[p, 0] = (k0 + dt * produced) / (1.0 + dt * rate)
+        tke[p, 1] = (e0 + dt * c_eps4 * (e0 / k0) * produced) / (1.0 + dt * c_eps5 * rate)
+
+
+@njit(cache=True, parallel=True)
+def limit_length_scale(position, tke, origin, h, ground, z0, l_max, c_mu, kappa, l_cells):
+    """Raise eps (in place, tke (n, 2)) where the length l = C_mu^(3/4) k^(3/2) / eps
+    exceeds the bound at each particle: min(kappa (z - ground + z0), l_max, the
+    particle's cell's l_cells) (m; ground the box's floor, z0 its roughness, kappa 0:
+    no wall bound; l_cells (nx, ny, nz) m, inf where nothing bounds it)."""
+    scale = c_mu**0.75
+    nx, ny, nz = l_cells.shape
+    for p in prange(position.shape[0]):
+        i, j, k = _cell_of(position, p, origin, h, nx, ny, nz)
+        bound = min(l_max, l_cells[i, j, k])
+        if kappa > 0.0:
+            bound = min(bound, kappa * (max(position[p, 2] - ground, 0.0) + z0))
+        energy = tke[p, 0]
+        smallest = scale * energy * np.sqrt(energy) / bound
+        if tke[p, 1] < smallest:
+            tke[p, 1] = smallest
