@@ -243,6 +243,26 @@ def per_kernel() -> list[dict]:
     )
     kernels["spread_points"] = (len(points), lambda: kx.spread_points(
         points, values, flip.origin, 1.0, True, wu, wv, ww, no_second, wu, wv, ww))  # fmt: skip
+    # the closure's kernels (issue 19) on the same box
+    from treewind.kernels import closure as kc
+
+    k_cells = np.full(flip.shape, 0.3)
+    eps_cells = np.full(flip.shape, 0.01)
+    field, diffusivity, change = k_cells.copy(), np.full(flip.shape, 0.5), np.empty(flip.shape)
+    ratio = np.ones(flip.shape + (2,))
+    rates, lengths = np.full(flip.shape, 0.1), np.full(flip.shape, np.inf)
+    state = flip.tke.copy()
+    kernels["closure_cells"] = (cells, lambda: kc.cell_diffusion(
+        field, diffusivity, True, 1.0, 0.1, change))  # fmt: skip
+    kernels["scale_particle_tke"] = (n, lambda: kc.scale_particle_tke(
+        flip.position, state, flip.origin, 1.0, ratio, 1e-6, 1e-8))  # fmt: skip
+    kernels["canopy_sources"] = (n, lambda: kc.canopy_tke_sources(
+        flip.position, state, flip.origin, 1.0, rates, rates, 0.05, 0.78, 0.78))  # fmt: skip
+    kernels["length_limit"] = (n, lambda: kc.limit_length_scale(
+        flip.position, state, flip.origin, 1.0, 0.0, 0.05, np.inf, 0.09, 0.41,
+        lengths))  # fmt: skip
+    kernels["eddy_viscosity"] = (cells, lambda: kc.eddy_viscosity(
+        k_cells, eps_cells, zero, 0.09, out))  # fmt: skip
     kernels.update(_segment_kernels(segment_drag, kn, kb))
     rows = []
     for name, (items, call) in kernels.items():

@@ -100,15 +100,20 @@ def test_sigma_eps_holds_the_log_layer():
 
 
 def test_realizability_bounds_the_eddy_viscosity_in_strong_strain():
-    """nu_t = C_mu k min(k / eps, 0.6 / (sqrt 6 C_mu S)) (Durbin 1996): plain k^2/eps in
-    weak strain, bounded by 0.6 k / (sqrt 6 S) in strong."""
-    k = np.full((2, 1, 1), 1.0)
-    eps = np.full((2, 1, 1), 0.01)
-    q = np.array([1e-6, 50.0]).reshape(2, 1, 1)  # S = sqrt(2 Q)
-    out = np.empty((2, 1, 1))
-    eddy_viscosity(k, eps, q, 0.09, out)
-    assert out[0, 0, 0] == pytest.approx(0.09 * 1.0 / 0.01)
-    assert out[1, 0, 0] == pytest.approx(0.6 / (np.sqrt(6.0) * 10.0))
+    """nu_t = C_mu k min(k / eps, 0.6 / (sqrt 6 C_mu S)), S = sqrt(S_ij S_ij) (Durbin
+    1996): plain k^2/eps in weak strain and in a log layer's shear (S k / eps =
+    1 / sqrt(2 C_mu) = 2.36 < 2.72), bounded by 0.6 k / (sqrt 6 S) in strong strain."""
+    c_mu = 0.09
+    k = np.full((3, 1, 1), 1.0)
+    eps = np.full((3, 1, 1), 0.01)
+    shear = 1.0 / np.sqrt(c_mu) * 0.01 / 1.0  # a log layer's du/dz: du/dz k / eps = 1/sqrt(C_mu)
+    # a simple shear has Q = 2 S_13^2 = (du/dz)^2 / 2; the third cell S = sqrt(Q) = 100 1/s
+    q = np.array([1e-6, 0.5 * shear**2, 1e4]).reshape(3, 1, 1)
+    out = np.empty((3, 1, 1))
+    eddy_viscosity(k, eps, q, c_mu, out)
+    assert out[0, 0, 0] == pytest.approx(c_mu * 1.0 / 0.01)
+    assert out[1, 0, 0] == pytest.approx(c_mu * 1.0 / 0.01)  # the log layer: unbounded
+    assert out[2, 0, 0] == pytest.approx(0.6 / (np.sqrt(6.0) * 100.0))
 
 
 def test_canopy_sources_reach_the_sanz_equilibrium():

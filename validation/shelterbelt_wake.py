@@ -19,8 +19,11 @@ unit volume is 1/2 rho (k_r / depth) |u| u, carried by drag points on a lattice 
 spacing s = h/2, each with C_d A = k_r s^3 / depth. The wind has the run's default
 closure (`physics.closure`: k-epsilon's eddy viscosity, the belt's wake tke from its
 drag); the wake recovers by that mixing alone (the thesis's restorative force is off, as
-in a run by default). The inflow is uniform: no ground stress, the belt's own wake is
-the only turbulence.
+in a run by default). The belt stands in a neutral surface layer, as the measured belts
+did: a log inflow (z0 = 0.05 m, 5 m/s at 10 m) carrying its equilibrium tke, with the
+ground's and the sky's stress, and u0 is that inflow at 0.5 H. (The first release's
+case had a uniform inflow, with no turbulence of its own to mix the wake; the
+restorative force did the recovering.)
 """
 
 import numpy as np
@@ -31,12 +34,14 @@ from treewind.physics.flip import FlipWind
 from treewind.physics.wind import MeanWind, Profile
 
 H, DEPTH, CELL, U0, X_BELT, LENGTH = 2.0, 1.0, 0.5, 5.0, 10.0, 80.0
+Z0, Z_REF = 0.05, 10.0  # the surface layer's roughness and reference height, m
 
 
 def wake(beta, steps=360):
     """u/u0 at 0.5 H along x behind the belt, time-averaged over the second half of the
-    run; returns (distance from the belt's centre in H, u/u0)."""
-    wind = MeanWind([0.0], [U0], Profile.uniform(), direction=0.0, gusts=None)
+    run, u0 the open wind there; returns (distance from the belt's centre in H, u/u0)."""
+    profile = Profile.log(roughness_length=Z0, reference_height=Z_REF, displacement_height=0.0)
+    wind = MeanWind([0.0], [U0], profile, direction=0.0, gusts=None)
     params = default_flip_parameters(
         origin=(0.0, -2.0, 0.0), size=(LENGTH, 4.0, 6 * H), cell=CELL, seed=0,
         tke=default_tke_parameters(),
@@ -58,4 +63,5 @@ def wake(beta, steps=360):
         t += dt
         if step > steps // 2:
             samples.append(flip.grid_velocity(probes)[:, 0])
-    return (probe_x - (X_BELT + DEPTH / 2)) / H, np.mean(samples, axis=0) / U0
+    u0 = float(wind.velocity(np.array([[0.0, 0.0, H / 2]]), 0.0)[0, 0])  # the open wind
+    return (probe_x - (X_BELT + DEPTH / 2)) / H, np.mean(samples, axis=0) / u0

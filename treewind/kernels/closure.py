@@ -23,11 +23,13 @@ def eddy_viscosity(k, eps, q, c_mu, out):
     """nu_t = C_mu k T at the cell centres, out (nx, ny, nz) m^2/s.
 
     k, eps (nx, ny, nz): the cells' mean k (m^2/s^2) and eps (m^2/s^3); q (nx, ny, nz)
-    1/s^2 the off-diagonal strain sum Q = sum_{i != j} S_ij^2 (S = sqrt(2 Q) its
-    magnitude). T = min(k / eps, 0.6 / (sqrt(6) C_mu S)): Durbin's (1996) bound on the
-    turbulence time scale, which keeps the modelled normal stresses 2k/3 - 2 nu_t S_ii
-    from turning negative in a strong strain (a stagnation point, a tree's leading
-    edge), where the plain k^2/eps would overshoot.
+    1/s^2 the off-diagonal strain sum Q = sum_{i != j} S_ij^2, so S = sqrt(Q) is
+    Durbin's |S| = sqrt(S_ij S_ij) (its shear part). T = min(k / eps, 0.6 / (sqrt(6)
+    C_mu S)): Durbin's (1996) bound on the turbulence time scale, which keeps the
+    modelled normal stresses 2k/3 - 2 nu_t S_ii from turning negative in a strong
+    strain (a stagnation point, a tree's leading edge), where the plain k^2/eps would
+    overshoot. In an equilibrium shear layer S k / eps = 1 / sqrt(2 C_mu) = 2.36, below
+    the bound's 2.72: it does not act there.
     """
     nx, ny, nz = out.shape
     bound = 0.6 / (np.sqrt(6.0) * c_mu)
@@ -35,7 +37,7 @@ def eddy_viscosity(k, eps, q, c_mu, out):
         for j in range(ny):
             for kk in range(nz):
                 tau = k[i, j, kk] / eps[i, j, kk]
-                s = np.sqrt(2.0 * q[i, j, kk])
+                s = np.sqrt(q[i, j, kk])
                 if s * tau > bound:
                     tau = bound / s
                 out[i, j, kk] = c_mu * k[i, j, kk] * tau

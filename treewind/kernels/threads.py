@@ -49,7 +49,9 @@ PARALLEL_MIN_SECONDS = 2e-3
 #: Items: cells for grid kernels ("pcg": one iteration's region, per cell), particles,
 #: segments, drag points. The exchange's two (issue 18) were measured on a day the whole
 #: table ran 2.5-4x slower and are scaled by sample_velocity's ratio that day
-#: (287 and 201 ns against its 153).
+#: (287 and 201 ns against its 153). The closure's five (issue 19) likewise: measured
+#: on sorted particles of the 64x32x32 box on a day sample_velocity took 180 ns, scaled
+#: by 55/180.
 SERIAL_SECONDS_PER_ITEM = {
     "divergence": 0.6e-9,
     "pcg": 3.4e-9,
@@ -67,11 +69,11 @@ SERIAL_SECONDS_PER_ITEM = {
     "noise": 38e-9,
     "articulated": 780e-9,
     "independent": 950e-9,
-    "closure_faces": 15e-9,
-    "closure_cells": 5e-9,
-    "scale_particle_tke": 6e-9,
-    "canopy_sources": 6e-9,
-    "length_limit": 8e-9,
+    "closure_cells": 5.4e-9,
+    "eddy_viscosity": 1.0e-9,
+    "scale_particle_tke": 3.7e-9,
+    "canopy_sources": 5.6e-9,
+    "length_limit": 4.7e-9,
 }
 
 POLICIES = ("auto", "serial", "parallel")

@@ -227,7 +227,7 @@ class SubgridClosure:
         q = np.empty(flip.shape)
         with threads_for("cell_strain", q.size):
             cell_strain(flip.u, flip.v, flip.w, 1, flip.y_periodic, flip.h, self.wall_z0(flip), q)
-        with threads_for("closure_cells", q.size):
+        with threads_for("eddy_viscosity", q.size):
             eddy_viscosity(
                 np.ascontiguousarray(cells[..., 0]), np.ascontiguousarray(cells[..., 1]), q,
                 p.c_mu, out,
