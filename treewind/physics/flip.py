@@ -2,10 +2,13 @@
 
 A MAC grid over the wind box, every cell air (no free surface), and particles carrying
 the velocity. One step: particles to grid, boundary faces, save the grid velocity,
-grid forces (the restorative force of Selino 2011, §3.4), pressure projection by
-MIC(0)-PCG, grid to particles as a FLIP/PIC blend, RK2 advection, and the particle
-count kept in a band per cell (reseeding sparse cells with the grid velocity, thinning
-crowded ones; the inflow column refills this way).
+grid forces (the branches' reaction; the sub-grid closure of `physics.closure`: eddy
+viscosity and the surface layer's stresses; the thesis's optional restorative force,
+§3.4), pressure projection by MIC(0)-PCG, grid to particles as a FLIP/PIC blend, RK2
+advection, the particle count kept in a band per cell (reseeding sparse cells with the
+grid velocity, thinning crowded ones; the inflow column refills this way), and the
+particles' k and eps (the budget, then the closure's transport, canopy sources and
+length limiter).
 
 Boundaries: inflow at x = 0 with the event's profile, open outflow at x = L (p = 0),
 slip ground and sky (w = 0), lateral sides periodic or slip (v = 0).
