@@ -7,7 +7,7 @@
 # height (the last 8 s) against them:
 #   treewind simulate configs/windbreak.yaml
 #   treewind slices out/windbreak
-# About 30 minutes on 2 cores (576 frames, measured beside another job). SI units.
+# About 27 minutes on 2 cores (1,296 frames, measured beside the test suite). SI units.
 
 seed: 0
 
