@@ -141,10 +141,10 @@ def test_porous_block_slows_the_flow_inside_and_keeps_mass():
     assert np.abs(flip.divergence()).max() * flip.h / U0 < 1e-4
 
 
-def _affine_round_trip(transfer):
+def _affine_round_trip(transfer, layout="sorted"):
     """Grid -> particles -> grid for a linear shear u = a z; returns the largest error on
     interior faces (m/s)."""
-    flip = box(transfer=transfer)
+    flip = box(transfer=transfer, particle_layout=layout)
     z = flip.origin[2] + (np.arange(flip.shape[2]) + 0.5) * flip.h
     flip.u[:] = 0.7 * z[None, None, :]
     flip.v[:] = 0.0
@@ -179,12 +179,18 @@ def _affine_round_trip(transfer):
     return np.abs(flip.u - exact)[:, :, 1:-1].max()
 
 
-def test_apic_transfers_an_affine_field_exactly():
+@pytest.mark.parametrize("layout", ["sorted", "chunked"])
+def test_apic_transfers_an_affine_field_exactly(layout):
     """APIC [Jiang et al. 2015] carries each particle's velocity gradient, so a linear
     field survives grid -> particles -> grid exactly (to round-off); the plain
-    trilinear (PIC) average of the same particles does not."""
-    assert _affine_round_trip("apic") < 1e-12
-    assert _affine_round_trip("flip") > 1e-3
+    trilinear (PIC) average of the same particles does not.
+
+    Round-off: float64 particles (chunked) 1e-12 m/s; the sorted layout stores
+    velocities as float32, each rounded by at most half an ulp, and a face is a weighted
+    mean of them, so its error is below eps32 x max |u| (5.25 m/s here: 6e-7 m/s)."""
+    tolerance = 1e-12 if layout == "chunked" else np.finfo(np.float32).eps * 0.7 * 7.5
+    assert _affine_round_trip("apic", layout) < tolerance
+    assert _affine_round_trip("flip", layout) > 1e-3
 
 
 def test_apic_free_stream():

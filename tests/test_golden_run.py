@@ -9,7 +9,10 @@ the cache's `tip_wind`: recorded again then, and the later refactors of that iss
 changed no recorded hash. Issue 19 made the noise's sampling coherent (a frozen field
 the wind carries, `noise.sampling: coherent`): with `noise.sampling: independent` the
 run of that issue's code still gave every recorded hash, and the record was made again
-with the new default.
+with the new default. Issue 20 wrote the glTF with its own serialiser instead of
+pygltflib's: the file's parsed JSON and binary chunk were equal to those the previous
+writer gave for the same cache, and only the glTF's hash was recorded again (the
+branch solver's allocation-free rewrite of that issue changed no cache hash).
 
 A mismatch after a change of numpy, numba, the compiler or the machine's libm is not a
 bug in itself (they may round differently): look at what changed, then record again with

@@ -112,6 +112,8 @@ def flip_parameters(config: TreewindConfig, tke: TkeParameters | None, seed: int
         transfer=w.transfer,
         flip_ratio=w.flip_ratio,
         pressure_rtol=w.pressure_tolerance,
+        pressure_solver=w.pressure_solver,
+        particle_layout=w.particle_layout,
         restoring_time=w.restoring_time if w.restoring_time is not None else math.inf,
         ground_drag=w.ground_drag,
         tke=tke,

@@ -117,6 +117,19 @@ class WindConfig(StrictModel):
     pressure_tolerance: float = Field(
         1e-5, gt=0, lt=1, description="Relative residual at which the pressure solve stops."
     )
+    pressure_solver: Literal["multigrid", "mic0"] = Field(
+        "multigrid",
+        description="Preconditioner of the pressure solve's conjugate gradients: multigrid"
+        " (one V-cycle, McAdams et al. 2010; ~10 iterations at any grid size) or mic0 (the"
+        " first release's modified incomplete Cholesky; tens to hundreds of iterations)."
+        " Same solution to the tolerance; kept for comparison.",
+    )
+    particle_layout: Literal["sorted", "chunked"] = Field(
+        "sorted",
+        description="The wind particles' storage: sorted (float32, kept in cell order, P2G"
+        " without private grid copies; issue 20) or chunked (the first release's float64"
+        " particles in arrival order). Same physics; kept for comparison.",
+    )
     prescribed_tke: float = Field(
         0.5, ge=0, description="Constant k in m^2/s^2 scaling the noise when model is prescribed."
     )

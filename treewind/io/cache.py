@@ -150,6 +150,14 @@ class Run:
         with np.load(path) as data:
             return {k: data[k] for k in data.files}
 
+    def arrays(self, frame: int, keys: tuple[str, ...]) -> dict[str, np.ndarray]:
+        """Only the arrays `keys` of frame `frame` (the others are not read)."""
+        path = frame_path(self.dir, frame)
+        if not path.is_file():
+            return self[frame]  # the error message of a missing frame
+        with np.load(path) as data:
+            return {k: data[k] for k in keys}
+
     def __iter__(self) -> Iterator[dict[str, np.ndarray]]:
         for number in self.frame_numbers:
             yield self[number]

@@ -1,6 +1,6 @@
 """The run as animated glTF 2.0: skinned trees with one joint per segment [DESIGN §7;
-issue 7, §1]. Written with pygltflib from a run's cache (so a resumed run's file holds
-every frame, and the file is made once the cache is complete).
+issue 7, §1]. Written with `gltf_static.GlbBuilder` from a run's cache (so a resumed
+run's file holds every frame, and the file is made once the cache is complete).
 
 Per tree: a skin whose joints are nodes in the tree's hierarchy (joint j's node
 translation is its rest offset in its parent joint's frame, fixed; its rotation is
@@ -35,7 +35,7 @@ from treewind import quaternion as quat
 from treewind.io.cache import Run
 from treewind.io.gltf_static import LEAF_COLOR, WOOD_COLOR, GlbBuilder
 from treewind.io.tree_mesh import leaf_mesh, tube_mesh, z_up_to_y_up
-from treewind.kernels.branches import posed_frames
+from treewind.kernels.kinematics import joint_keys
 from treewind.state import TreeModel
 from treewind.trees.measures import rest_pose
 
@@ -128,8 +128,10 @@ def write_animated_glb(
         raise ValueError(f"{run.dir}: no cached frames to animate")
     count = int(len(topology["tree_first"]) - 1)
     trees = list(range(count)) if trees is None else list(trees)
-    joint_rotation = np.stack([run[f]["joint_rotation"] for f in frames]).astype(np.float64)
-    times = np.array([run[f]["time"] for f in frames], dtype=np.float32)
+    loaded = [run.arrays(f, ("joint_rotation", "time")) for f in frames]
+    joint_rotation = np.stack([a["joint_rotation"] for a in loaded]).astype(np.float64)
+    times = np.array([a["time"] for a in loaded], dtype=np.float32)
+    del loaded
 
     glb = GlbBuilder()
     wood = glb.add_material("bark", WOOD_COLOR, roughness=0.9)
@@ -143,39 +145,34 @@ def write_animated_glb(
         group = joint_groups(model.segment_parent, model.segment_order, max_joints)
         kept = np.flatnonzero(group == np.arange(m))
         joint_of = np.searchsorted(kept, group)  # segment -> joint index in the skin
-        kept_parent = np.array(
-            [-1 if model.segment_parent[s] < 0 else joint_of[model.segment_parent[s]] for s in kept]
-        )
+        parent_segment = model.segment_parent[kept]
+        has = parent_segment >= 0
+        kept_parent = np.where(has, joint_of[np.maximum(parent_segment, 0)], -1)
         pose = rest_pose(model)
         rest_world = _matrix(pose.base[kept], pose.rotation[kept])
         # --- joint nodes: fixed translation in the parent joint's frame ---
         local_rest = rest_world.copy()
-        has = kept_parent >= 0
         local_rest[has] = np.linalg.inv(rest_world[kept_parent[has]]) @ rest_world[has]
         offset = z_up_to_y_up(local_rest[:, :3, 3])
         node0 = len(glb.gltf.nodes)
-        for j, s in enumerate(kept):
-            glb.gltf.nodes.append(
-                pygltflib.Node(name=f"{model.name}/segment{s}", translation=offset[j].tolist())
-            )
-        for j in np.flatnonzero(has):
-            glb.gltf.nodes[node0 + kept_parent[j]].children.append(node0 + int(j))
+        # plain dicts, not pygltflib objects: a stand has tens of thousands of joints
+        # (GlbBuilder.save)
+        nodes = [
+            {"name": f"{model.name}/segment{s}", "translation": offset[j].tolist()}
+            for j, s in enumerate(kept.tolist())
+        ]
+        for j in np.flatnonzero(has).tolist():
+            nodes[kept_parent[j]].setdefault("children", []).append(node0 + j)
         # --- animation: local rotation of each joint at each cached frame ---
-        base = np.empty((m, 3))
-        world = np.empty((m, 4))
         local = np.empty((len(frames), len(kept), 4))
-        for n in range(len(frames)):
-            posed_frames(
-                model.segment_parent,
-                model.segment_rest_offset,
-                model.segment_rest_rotation,
-                np.ascontiguousarray(joint_rotation[n, first : first + m]),
-                base,
-                world,
-            )
-            q = world[kept].copy()
-            q[has] = quat.multiply(quat.conjugate(world[kept[kept_parent[has]]]), q[has])
-            local[n] = q
+        joint_keys(
+            model.segment_parent,
+            model.segment_rest_rotation,
+            np.ascontiguousarray(joint_rotation[:, first : first + m]),
+            kept,
+            np.where(has, kept[np.maximum(kept_parent, 0)], -1),  # the parent joint's segment
+            local,
+        )
         # one hemisphere along each joint's keys, then glTF order and axes
         for n in range(1, len(frames)):
             flip = np.sum(local[n] * local[n - 1], axis=1) < 0.0
@@ -190,30 +187,20 @@ def write_animated_glb(
             component, normalized = pygltflib.FLOAT, False
         view = glb.add_buffer_view(data.tobytes(), None, None)
         per_joint = data[0].nbytes
-        for j in range(len(kept)):
-            glb.gltf.accessors.append(
-                pygltflib.Accessor(
-                    bufferView=view,
-                    byteOffset=j * per_joint,
-                    componentType=component,
-                    normalized=normalized or None,
-                    count=len(frames),
-                    type=pygltflib.VEC4,
-                )
-            )
-            samplers.append(
-                pygltflib.AnimationSampler(
-                    input=time_accessor,
-                    output=len(glb.gltf.accessors) - 1,
-                    interpolation="LINEAR",
-                )
-            )
-            channels.append(
-                pygltflib.AnimationChannel(
-                    sampler=len(samplers) - 1,
-                    target=pygltflib.AnimationChannelTarget(node=node0 + j, path="rotation"),
-                )
-            )
+        accessor0, sampler0 = len(glb.gltf.accessors), len(samplers)
+        output = {"bufferView": view, "componentType": component, "count": len(frames)}
+        output["type"] = pygltflib.VEC4
+        if normalized:
+            output["normalized"] = True
+        glb.gltf.accessors.extend({**output, "byteOffset": j * per_joint} for j in range(len(kept)))
+        samplers.extend(
+            {"input": time_accessor, "output": accessor0 + j, "interpolation": "LINEAR"}
+            for j in range(len(kept))
+        )
+        channels.extend(
+            {"sampler": sampler0 + j, "target": {"node": node0 + j, "path": "rotation"}}
+            for j in range(len(kept))
+        )
         # rest rotations on the nodes (what a viewer shows without the animation)
         rest_q = pose.rotation[kept].copy()
         rest_q[has] = quat.multiply(
@@ -222,8 +209,9 @@ def write_animated_glb(
         rest_local = _to_y_up_quat(rest_q)
         rest_local /= np.linalg.norm(rest_local, axis=1, keepdims=True)
         rest_local = np.clip(rest_local, -1.0, 1.0).astype(np.float32)  # spec: in [-1, 1]
-        for j in range(len(kept)):
-            glb.gltf.nodes[node0 + j].rotation = [float(v) for v in rest_local[j]]
+        for node, rotation in zip(nodes, rest_local.tolist(), strict=True):
+            node["rotation"] = rotation
+        glb.gltf.nodes.extend(nodes)
         # --- the skin: inverse bind matrices of the rest pose, in y-up axes ---
         convert = np.zeros((4, 4))
         convert[0, 0], convert[1, 2], convert[2, 1], convert[3, 3] = 1.0, 1.0, -1.0, 1.0
@@ -286,7 +274,7 @@ def write_animated_glb(
             pygltflib.Node(name=f"{model.name}/mesh", mesh=len(glb.gltf.meshes) - 1, skin=skin)
         )
         scene_nodes += [len(glb.gltf.nodes) - 1] + roots
-    glb.gltf.animations = [pygltflib.Animation(name="wind", samplers=samplers, channels=channels)]
+    glb.gltf.animations = [{"name": "wind", "samplers": samplers, "channels": channels}]
     glb.gltf.scenes = [pygltflib.Scene(name="stand", nodes=scene_nodes)]
     glb.gltf.scene = 0
     return glb.save(path)

@@ -14,13 +14,20 @@ The simulation's world frame is z up; glTF is y up: every position and normal go
 through `tree_mesh.z_up_to_y_up` here and nowhere else [DESIGN §6].
 
 `GlbBuilder` holds the buffer and the JSON lists so that the skinned, animated export
-can add joints, skins and animation channels to the same document.
+can add joints, skins and animation channels to the same document. Its lists hold
+pygltflib objects or, for the thousands of joints of a stand, plain JSON-ready dicts;
+`save` serialises both itself and writes the GLB container (header, JSON chunk, BIN
+chunk; glTF 2.0 spec §4.4): pygltflib's own serialiser deep-copies every object and took
+~60 us an object, 45 s for the 18-tree stand's 280,000 (issue 20).
 """
 
+import dataclasses
 import os
+import struct
 from pathlib import Path
 
 import numpy as np
+import orjson
 import pygltflib
 
 from treewind.io.atomic import atomic_path
@@ -161,18 +168,50 @@ class GlbBuilder:
         self.gltf.nodes.append(pygltflib.Node(name=name, mesh=mesh, children=list(children)))
         return len(self.gltf.nodes) - 1
 
-    def to_gltf(self) -> pygltflib.GLTF2:
-        """The document with its binary buffer attached (the builder stays usable)."""
+    def document(self) -> dict:
+        """The glTF JSON document as plain dicts and lists (the buffer declared)."""
         self.gltf.buffers = [pygltflib.Buffer(byteLength=self._length)]
-        self.gltf.set_binary_blob(b"".join(self._chunks))
-        return self.gltf
+        return _plain(self.gltf)
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the document as .glb to `path`, atomically; return the path."""
-        gltf = self.to_gltf()
-        with atomic_path(path) as tmp:
-            gltf.save_binary(str(tmp))
+        text = orjson.dumps(self.document())
+        text += b" " * (-len(text) % 4)  # the JSON chunk is padded with spaces
+        total = 12 + 8 + len(text) + 8 + self._length
+        with atomic_path(path) as tmp, open(tmp, "wb") as out:
+            out.write(struct.pack("<4sII", b"glTF", 2, total))
+            out.write(struct.pack("<I4s", len(text), b"JSON"))
+            out.write(text)
+            out.write(struct.pack("<I4s", self._length, b"BIN\0"))
+            for chunk in self._chunks:  # each view already padded to 4 bytes
+                out.write(chunk)
         return Path(path)
+
+
+def _plain(value):
+    """A pygltflib object as JSON-ready dicts: fields that are None or empty are left
+    out (as pygltflib writes them); plain dicts (the animated writer's joints) and lists
+    of numbers pass through as they are."""
+    if type(value) is dict:
+        return value
+    if _is_object(value):
+        out = {}
+        for name, item in vars(value).items():
+            if item is None or (isinstance(item, (list, dict)) and not item):
+                continue
+            if not name.startswith("_"):
+                out[name] = _plain(item)
+        return out
+    if isinstance(value, list):
+        if value and not isinstance(value[0], (list, dict)) and not _is_object(value[0]):
+            return value
+        return [_plain(item) for item in value]
+    return value
+
+
+def _is_object(value) -> bool:
+    """A pygltflib object (its dataclasses, and classes such as Attributes that are not)."""
+    return dataclasses.is_dataclass(value) or type(value).__module__.startswith("pygltflib")
 
 
 def write_static_glb(

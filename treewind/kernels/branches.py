@@ -37,6 +37,28 @@ from treewind.kernels import quaternion as kq
 # --- poses --------------------------------------------------------------------------
 
 
+@njit(cache=True, inline="always")
+def _pose_segments(first, last, parent, rest_offset, rest_rotation, joint_rotation, base, rotation):
+    """`posed_frames` over segments first..last-1 (parents before children)."""
+    for i in range(first, last):
+        p = parent[i]
+        e, q = rest_rotation[i], joint_rotation[i]
+        lw, lx, ly, lz = kq.multiply_parts(e[0], e[1], e[2], e[3], q[0], q[1], q[2], q[3])
+        o = rest_offset[i]
+        if p < 0:
+            rw, rx, ry, rz = lw, lx, ly, lz
+            base[i, 0], base[i, 1], base[i, 2] = o[0], o[1], o[2]
+        else:
+            r = rotation[p]
+            rw, rx, ry, rz = kq.multiply_parts(r[0], r[1], r[2], r[3], lw, lx, ly, lz)
+            d0, d1, d2 = kq.rotate_parts(r[0], r[1], r[2], r[3], o[0], o[1], o[2])
+            base[i, 0], base[i, 1], base[i, 2] = base[p, 0] + d0, base[p, 1] + d1, base[p, 2] + d2
+        n = np.sqrt(rw**2 + rx**2 + ry**2 + rz**2)
+        rotation[i, 0], rotation[i, 1], rotation[i, 2], rotation[i, 3] = (
+            rw / n, rx / n, ry / n, rz / n,
+        )  # fmt: skip
+
+
 @njit(cache=True)
 def posed_frames(parent, rest_offset, rest_rotation, joint_rotation, base, rotation):
     """World base (m, 3) and orientation (m, 4) of every segment from its joint rotation.
@@ -44,18 +66,9 @@ def posed_frames(parent, rest_offset, rest_rotation, joint_rotation, base, rotat
     R_i = R_parent * E_i * q_i; b_i = b_parent + R_parent * rest_offset_i. A root's
     parent frame is the world (its rest_offset/rest_rotation place the tree).
     """
-    m = parent.shape[0]
-    for i in range(m):
-        p = parent[i]
-        local = kq.multiply(rest_rotation[i], joint_rotation[i])
-        if p < 0:
-            rotation[i] = local
-            base[i] = rest_offset[i]
-        else:
-            rotation[i] = kq.multiply(rotation[p], local)
-            base[i] = base[p] + kq.rotate(rotation[p], rest_offset[i])
-        n = np.sqrt(np.sum(rotation[i] ** 2))
-        rotation[i] /= n
+    _pose_segments(
+        0, parent.shape[0], parent, rest_offset, rest_rotation, joint_rotation, base, rotation
+    )
 
 
 # --- the articulated model ----------------------------------------------------------
@@ -247,7 +260,8 @@ def _tree_step(
             _add_point_damping(C, fp0, fp1, fp2, 0.5 * h, a[i], IA[i], pA[i], X, D)
     # --- pass 2, leaves to root: articulated inertias, Newmark-implicit joints --------
     for i in range(last - 1, first - 1, -1):
-        theta = kq.log(joint_rotation[i])
+        jr = joint_rotation[i]
+        theta = kq.log_parts(jr[0], jr[1], jr[2], jr[3])
         for row in range(6):
             for col in range(3):
                 acc = 0.0
@@ -357,14 +371,15 @@ def _tree_step(
             base_load[3] = -tmp6[3]
             base_load[4] = -tmp6[4]
             base_load[5] = -tmp6[5]
-        step = np.empty(3)
         for d in range(3):
             w_old = joint_velocity[i, d]
             w_new = w_old + 0.5 * h * (joint_accel[i, d] + qdd[d])
             joint_velocity[i, d] = w_new
             joint_accel[i, d] = qdd[d]
-            step[d] = 0.5 * h * (w_old + w_new)
-        joint_rotation[i] = kq.multiply(joint_rotation[i], kq.exp(step))
+            old6[d] = 0.5 * h * (w_old + w_new)  # the joint's rotation vector over the step
+        ew, ex, ey, ez = kq.exp_parts(old6[0], old6[1], old6[2])
+        jr = joint_rotation[i]
+        jr[0], jr[1], jr[2], jr[3] = kq.multiply_parts(jr[0], jr[1], jr[2], jr[3], ew, ex, ey, ez)
 
 
 @njit(cache=True, parallel=True)
@@ -455,7 +470,10 @@ def articulated_step(
             u,
             a,
         )
-    posed_frames(parent, rest_offset, rest_rotation, joint_rotation, base, rotation)
+        _pose_segments(
+            tree_first[j], tree_first[j + 1], parent, rest_offset, rest_rotation,
+            joint_rotation, base, rotation,
+        )  # fmt: skip
 
 
 # --- the independent model ----------------------------------------------------------

@@ -1,7 +1,7 @@
 """Kinematics over the segment arrays of a tree (parent-before-child order)."""
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from treewind.kernels import quaternion as kq
 
@@ -121,3 +121,41 @@ def parent_relative_frames(parent, base, turn, world_rotation, rest_rotation, re
         rest_offset[i, 0] = vx + pw * t0 + (uy * t2 - uz * t1)
         rest_offset[i, 1] = vy + pw * t1 + (uz * t0 - ux * t2)
         rest_offset[i, 2] = vz + pw * t2 + (ux * t1 - uy * t0)
+
+
+@njit(cache=True, parallel=True)
+def joint_keys(parent, rest_rotation, joint_rotation, kept, kept_parent, out):
+    """The animated glTF's keys: each kept joint's rotation relative to its parent
+    joint, at every frame.
+
+    parent (m,) int, rest_rotation (m, 4): the tree's segments; joint_rotation (F, m, 4)
+    the cached joint rotations of F frames; kept (K,) the segments that are joints and
+    kept_parent (K,) the segment of each one's parent joint (-1 at a root). World
+    orientations as `branches.posed_frames` (R_i = R_parent E_i q_i, normalised), then
+    out (F, K, 4) = conj(R_kept_parent) R_kept (R_kept at a root). Frames in parallel,
+    each on its own: the same bits at any thread count.
+    """
+    frames, m = joint_rotation.shape[0], parent.shape[0]
+    for f in prange(frames):
+        world = np.empty((m, 4))
+        for i in range(m):
+            e, q = rest_rotation[i], joint_rotation[f, i]
+            lw, lx, ly, lz = kq.multiply_parts(e[0], e[1], e[2], e[3], q[0], q[1], q[2], q[3])
+            p = parent[i]
+            if p >= 0:
+                r = world[p]
+                lw, lx, ly, lz = kq.multiply_parts(r[0], r[1], r[2], r[3], lw, lx, ly, lz)
+            norm = np.sqrt(lw * lw + lx * lx + ly * ly + lz * lz)
+            world[i, 0], world[i, 1], world[i, 2], world[i, 3] = (
+                lw / norm, lx / norm, ly / norm, lz / norm,
+            )  # fmt: skip
+        for j in range(kept.shape[0]):
+            s, ps = kept[j], kept_parent[j]
+            r = world[s]
+            if ps < 0:
+                out[f, j, 0], out[f, j, 1], out[f, j, 2], out[f, j, 3] = r[0], r[1], r[2], r[3]
+            else:
+                a = world[ps]
+                out[f, j, 0], out[f, j, 1], out[f, j, 2], out[f, j, 3] = kq.multiply_parts(
+                    a[0], -a[1], -a[2], -a[3], r[0], r[1], r[2], r[3]
+                )

@@ -82,3 +82,40 @@ def exp(v):
             out[c + 1] = s * v[c]
     n = np.sqrt(out[0] ** 2 + out[1] ** 2 + out[2] ** 2 + out[3] ** 2)
     return out / n
+
+
+# --- the same operations on components, without allocating (the hot loops') -------------
+
+
+@njit(cache=True, inline="always")
+def rotate_parts(w, x, y, z, v0, v1, v2):
+    """`rotate` from components: the same arithmetic, so the same bits."""
+    tx, ty, tz = cross_parts(x, y, z, v0, v1, v2)
+    tx, ty, tz = 2.0 * tx, 2.0 * ty, 2.0 * tz
+    cx, cy, cz = cross_parts(x, y, z, tx, ty, tz)
+    return v0 + w * tx + cx, v1 + w * ty + cy, v2 + w * tz + cz
+
+
+@njit(cache=True, inline="always")
+def log_parts(w, x, y, z):
+    """`log` from components: the same arithmetic, so the same bits."""
+    s = np.sqrt(x * x + y * y + z * z)
+    if s < 1e-12:
+        scale = 2.0 if w >= 0 else -2.0
+        return scale * x, scale * y, scale * z
+    angle = 2.0 * np.arctan2(s, abs(w))
+    sign = 1.0 if w >= 0 else -1.0
+    return sign * angle * x / s, sign * angle * y / s, sign * angle * z / s
+
+
+@njit(cache=True, inline="always")
+def exp_parts(v0, v1, v2):
+    """`exp` from components: the same arithmetic, so the same bits."""
+    angle = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    if angle < 1e-12:
+        w, x, y, z = 1.0, 0.5 * v0, 0.5 * v1, 0.5 * v2
+    else:
+        s = np.sin(0.5 * angle) / angle
+        w, x, y, z = np.cos(0.5 * angle), s * v0, s * v1, s * v2
+    n = np.sqrt(w**2 + x**2 + y**2 + z**2)
+    return w / n, x / n, y / n, z / n

@@ -55,10 +55,13 @@ PARALLEL_MIN_SECONDS = 2e-3
 SERIAL_SECONDS_PER_ITEM = {
     "divergence": 0.6e-9,
     "pcg": 3.4e-9,
+    "multigrid": 3.0e-9,
     "subtract_gradient": 0.8e-9,
     "p2g": 58e-9,
     "g2p": 130e-9,
     "sample_velocity": 55e-9,
+    "max_abs": 1.0e-9,
+    "gather_rows": 4.0e-9,
     "sample_points": 100e-9,
     "spread_points": 72e-9,
     "cell_strain": 3.5e-9,

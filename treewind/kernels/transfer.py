@@ -418,3 +418,227 @@ def sort_into_cells(position, lo, hi, y_periodic, margin, origin, h, source, cou
         cell_of[kept] = (i * ny + j) * nz + k
         kept += 1
     return kept
+
+
+# --- the sorted layout (issue 20): particles in cell order, float32 storage -------------
+#
+# The particles' arrays are kept in the order of their cells (x slab by x slab), so that
+# P2G needs no private copies of the grids: a particle in slab i (i h <= x - x0 < (i+1) h)
+# reaches x indices i - 1 .. i + 1 of the three face grids, so slabs three apart never
+# share a face, and P2G runs in three passes (slabs i = 0, 1, 2 mod 3), each a parallel
+# loop over its slabs, each slab's particles in their stored order: every face's sum
+# has the same order at any thread count. Positions and velocities are stored as
+# float32 and computed in float64.
+
+
+@njit(cache=True, inline="always")
+def _axis_stencils(g, cells, periodic):
+    """The trilinear stencils along one axis at g (cell units) of the two kinds of
+    sample on it: nodes at the cell faces (offset 0; cells + 1 nodes, or `cells` nodes
+    wrapping when periodic) and at the cell centres (offset 1/2; `cells` nodes). Returns
+    (lower, upper, fraction) of the face nodes, then of the centre nodes; the same
+    clamping as `_corner`."""
+    if periodic:
+        a = g
+        if a < 0.0 or a >= cells:  # (a particle is inside; its midpoint may not be)
+            a -= cells * np.floor(a / cells)
+        i0 = int(np.floor(a))
+        f0 = a - i0
+        b = g - 0.5
+        if b < 0.0 or b >= cells:
+            b -= cells * np.floor(b / cells)
+        ih = int(np.floor(b))
+        fh = b - ih
+        return i0, (i0 + 1) % cells, f0, ih, (ih + 1) % cells, fh
+    i0, f0 = _corner(g, 0.0, cells + 1, False)
+    ih, fh = _corner(g, 0.5, cells, False)
+    return i0, i0 + 1, f0, ih, ih + 1, fh
+
+
+@njit(cache=True, inline="always")
+def _trilinear(grid, i, i1, fx, j, j1, fy, k, k1, fz):
+    """`sample_face`'s interpolation at a stencil already located."""
+    c00 = grid[i, j, k] * (1 - fx) + grid[i1, j, k] * fx
+    c10 = grid[i, j1, k] * (1 - fx) + grid[i1, j1, k] * fx
+    c01 = grid[i, j, k1] * (1 - fx) + grid[i1, j, k1] * fx
+    c11 = grid[i, j1, k1] * (1 - fx) + grid[i1, j1, k1] * fx
+    return (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz
+
+
+@njit(cache=True, inline="always")
+def _sample_three(u, v, w, gx, gy, gz, nx, ny, nz, y_periodic):
+    """The three face grids' trilinear samples at a point in cell units, the six axis
+    stencils located once."""
+    x0, x1, fx0, xh, xh1, fxh = _axis_stencils(gx, nx, False)
+    y0, y1, fy0, yh, yh1, fyh = _axis_stencils(gy, ny, y_periodic)
+    z0, z1, fz0, zh, zh1, fzh = _axis_stencils(gz, nz, False)
+    a = _trilinear(u, x0, x1, fx0, yh, yh1, fyh, zh, zh1, fzh)
+    b = _trilinear(v, xh, xh1, fxh, y0, y1, fy0, zh, zh1, fzh)
+    c = _trilinear(w, xh, xh1, fxh, yh, yh1, fyh, z0, z1, fz0)
+    return a, b, c
+
+
+@njit(cache=True, parallel=True)
+def g2p_advect_sorted(
+    u_new, v_new, w_new, u_old, v_old, w_old, position, velocity, origin, h, y_periodic,
+    flip_ratio, dt,
+):  # fmt: skip
+    """`grid_to_particles_and_advect` with the stencils shared between the three grids
+    (and between the new and old grids): the same FLIP/PIC blend and midpoint rule.
+    position, velocity (n, 3), float32 or float64, updated in place."""
+    n = position.shape[0]
+    nx, ny, nz = w_new.shape[0], u_new.shape[1], u_new.shape[2]
+    for p in prange(n):
+        gx = (position[p, 0] - origin[0]) / h
+        gy = (position[p, 1] - origin[1]) / h
+        gz = (position[p, 2] - origin[2]) / h
+        x0, x1, fx0, xh, xh1, fxh = _axis_stencils(gx, nx, False)
+        y0, y1, fy0, yh, yh1, fyh = _axis_stencils(gy, ny, y_periodic)
+        z0, z1, fz0, zh, zh1, fzh = _axis_stencils(gz, nz, False)
+        un = _trilinear(u_new, x0, x1, fx0, yh, yh1, fyh, zh, zh1, fzh)
+        uo = _trilinear(u_old, x0, x1, fx0, yh, yh1, fyh, zh, zh1, fzh)
+        vn = _trilinear(v_new, xh, xh1, fxh, y0, y1, fy0, zh, zh1, fzh)
+        vo = _trilinear(v_old, xh, xh1, fxh, y0, y1, fy0, zh, zh1, fzh)
+        wn = _trilinear(w_new, xh, xh1, fxh, yh, yh1, fyh, z0, z1, fz0)
+        wo = _trilinear(w_old, xh, xh1, fxh, yh, yh1, fyh, z0, z1, fz0)
+        velocity[p, 0] = flip_ratio * (velocity[p, 0] + un - uo) + (1 - flip_ratio) * un
+        velocity[p, 1] = flip_ratio * (velocity[p, 1] + vn - vo) + (1 - flip_ratio) * vn
+        velocity[p, 2] = flip_ratio * (velocity[p, 2] + wn - wo) + (1 - flip_ratio) * wn
+        a, b, c = _sample_three(
+            u_new, v_new, w_new, gx + 0.5 * dt * un / h, gy + 0.5 * dt * vn / h,
+            gz + 0.5 * dt * wn / h, nx, ny, nz, y_periodic,
+        )  # fmt: skip
+        position[p, 0] += dt * a
+        position[p, 1] += dt * b
+        position[p, 2] += dt * c
+
+
+@njit(cache=True, inline="always")
+def _splat_sums(acc, i, i1, fx, j, j1, fy, k, k1, fz, value):
+    """Add a particle's trilinear share of `value` and its weights to the 8 nodes of a
+    located stencil; acc (..., 2): weighted sums, then weights, side by side (one cache
+    line for both)."""
+    ex = 1.0 - fx
+    w00 = (1.0 - fy) * (1.0 - fz)
+    w10 = fy * (1.0 - fz)
+    w01 = (1.0 - fy) * fz
+    w11 = fy * fz
+    a = ex * w00
+    acc[i, j, k, 0] += a * value
+    acc[i, j, k, 1] += a
+    a = fx * w00
+    acc[i1, j, k, 0] += a * value
+    acc[i1, j, k, 1] += a
+    a = ex * w10
+    acc[i, j1, k, 0] += a * value
+    acc[i, j1, k, 1] += a
+    a = fx * w10
+    acc[i1, j1, k, 0] += a * value
+    acc[i1, j1, k, 1] += a
+    a = ex * w01
+    acc[i, j, k1, 0] += a * value
+    acc[i, j, k1, 1] += a
+    a = fx * w01
+    acc[i1, j, k1, 0] += a * value
+    acc[i1, j, k1, 1] += a
+    a = ex * w11
+    acc[i, j1, k1, 0] += a * value
+    acc[i, j1, k1, 1] += a
+    a = fx * w11
+    acc[i1, j1, k1, 0] += a * value
+    acc[i1, j1, k1, 1] += a
+
+
+@njit(cache=True, parallel=True)
+def particles_to_grid_sorted(
+    position, velocity, slab_start, origin, h, y_periodic, au, av, aw, affine
+):
+    """P2G sums over particles stored slab by slab (slab_start (nx + 1,) int: slab i's
+    particles are rows slab_start[i] .. slab_start[i + 1]) into au (nx + 1, ny, nz, 2),
+    av, aw (the face grids' shapes + (2,): weighted velocity sums, then weights; zeroed
+    here), in three passes of slabs three apart (the module's sorted layout), the six
+    axis stencils of a particle located once. affine (n, 3, 3) for APIC or (0, 3, 3)."""
+    au[:] = 0.0
+    av[:] = 0.0
+    aw[:] = 0.0
+    nx = slab_start.shape[0] - 1
+    ny, nz = au.shape[1], au.shape[2]
+    n = position.shape[0]
+    apic = n > 0 and affine.shape[0] == n
+    for colour in range(3):
+        for s in prange((nx - colour + 2) // 3):
+            i = colour + 3 * s
+            for p in range(slab_start[i], slab_start[i + 1]):
+                gx = (position[p, 0] - origin[0]) / h
+                gy = (position[p, 1] - origin[1]) / h
+                gz = (position[p, 2] - origin[2]) / h
+                if apic:
+                    a = affine[p]
+                    _splat(au[:, :, :, 0], au[:, :, :, 1], gx, gy, gz, 0.0, 0.5, 0.5,
+                           velocity[p, 0], y_periodic, a[0, 0], a[0, 1], a[0, 2], h)  # fmt: skip
+                    _splat(av[:, :, :, 0], av[:, :, :, 1], gx, gy, gz, 0.5, 0.0, 0.5,
+                           velocity[p, 1], y_periodic, a[1, 0], a[1, 1], a[1, 2], h)  # fmt: skip
+                    _splat(aw[:, :, :, 0], aw[:, :, :, 1], gx, gy, gz, 0.5, 0.5, 0.0,
+                           velocity[p, 2], y_periodic, a[2, 0], a[2, 1], a[2, 2], h)  # fmt: skip
+                    continue
+                x0, x1, fx0, xh, xh1, fxh = _axis_stencils(gx, nx, False)
+                y0, y1, fy0, yh, yh1, fyh = _axis_stencils(gy, ny, y_periodic)
+                z0, z1, fz0, zh, zh1, fzh = _axis_stencils(gz, nz, False)
+                _splat_sums(au, x0, x1, fx0, yh, yh1, fyh, zh, zh1, fzh, velocity[p, 0])
+                _splat_sums(av, xh, xh1, fxh, y0, y1, fy0, zh, zh1, fzh, velocity[p, 1])
+                _splat_sums(aw, xh, xh1, fxh, yh, yh1, fyh, z0, z1, fz0, velocity[p, 2])
+
+
+@njit(cache=True, parallel=True)
+def finish_p2g(acc, grid):
+    """grid = sums / weights (acc (*grid.shape, 2)) on the faces with weight, unchanged
+    elsewhere (faces no particle reaches keep their last velocity)."""
+    flat_a = acc.reshape(-1, 2)
+    flat_g = grid.reshape(-1)
+    for f in prange(flat_g.shape[0]):
+        if flat_a[f, 1] > 0.0:
+            flat_g[f] = flat_a[f, 0] / flat_a[f, 1]
+
+
+@njit(cache=True)
+def cell_order(source, cell_of, cells, order, cell_start):
+    """Counting sort: order[:m] = source (m,) rearranged by cell_of (m,) (stable), and
+    cell_start (cells + 1,) the first row of each cell in that order."""
+    cell_start[:] = 0
+    m = cell_of.shape[0]
+    for q in range(m):
+        cell_start[cell_of[q] + 1] += 1
+    for c in range(cells):
+        cell_start[c + 1] += cell_start[c]
+    fill = cell_start[:cells].copy()
+    for q in range(m):
+        c = cell_of[q]
+        order[fill[c]] = source[q]
+        fill[c] += 1
+
+
+@njit(cache=True, parallel=True)
+def gather_rows(source, order, out):
+    """out[i] = source[order[i]] for rows of 2D arrays (m, q)."""
+    q = source.shape[1]
+    for i in prange(order.shape[0]):
+        row = order[i]
+        for c in range(q):
+            out[i, c] = source[row, c]
+
+
+@njit(cache=True, parallel=True)
+def max_abs(values, partial):
+    """max |values| over an (n, q) array without a temporary (fixed chunks: partial
+    (c,) per chunk, then the chunks in order)."""
+    chunks = partial.shape[0]
+    n = values.shape[0]
+    for c in prange(chunks):
+        m = 0.0
+        for p in range(c * n // chunks, (c + 1) * n // chunks):
+            for d in range(values.shape[1]):
+                a = abs(values[p, d])
+                if a > m:
+                    m = a
+        partial[c] = m
+    return partial.max()

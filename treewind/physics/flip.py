@@ -1,14 +1,14 @@
 """The coarse FLIP wind [DESIGN §1 stages 1 and 3; Zhu & Bridson 2005; Selino 2011, §3].
 
 A MAC grid over the wind box, every cell air (no free surface), and particles carrying
-the velocity. One step: particles to grid, boundary faces, save the grid velocity,
-grid forces (the branches' reaction; the sub-grid closure of `physics.closure`: eddy
+the velocity. One step: particles to grid, boundary faces, save the grid velocity, grid
+forces (the branches' reaction; the sub-grid closure of `physics.closure`: eddy
 viscosity and the surface layer's stresses; the thesis's optional restorative force,
-§3.4), pressure projection by MIC(0)-PCG, grid to particles as a FLIP/PIC blend, RK2
-advection, the particle count kept in a band per cell (reseeding sparse cells with the
-grid velocity, thinning crowded ones; the inflow column refills this way), and the
-particles' k and eps (the budget, then the closure's transport, canopy sources and
-length limiter).
+§3.4), pressure projection by multigrid-preconditioned CG, grid to particles as a
+FLIP/PIC blend, RK2 advection, the particle count kept in a band per cell (reseeding
+sparse cells with the grid velocity, thinning crowded ones; the inflow column refills
+this way), and the particles' k and eps (the budget, then the closure's transport,
+canopy sources and length limiter).
 
 Boundaries: inflow at x = 0 with the event's profile, open outflow at x = L (p = 0),
 slip ground and sky (w = 0), lateral sides periodic or slip (v = 0).
@@ -29,9 +29,14 @@ from treewind.kernels.threads import threads_for
 from treewind.kernels.transfer import (
     P2G_CHUNKS,
     advect_rk2,
+    cell_order,
+    finish_p2g,
+    g2p_advect_sorted,
     grid_to_particles_and_advect,
     grid_to_particles_apic,
+    max_abs,
     particles_to_grid,
+    particles_to_grid_sorted,
     sample_velocity,
     sort_into_cells,
 )
@@ -65,7 +70,15 @@ class FlipParameters:
     #: k-epsilon as the resolved flow's sub-grid model (`physics.closure`), or None: the
     #: thesis's coarse wind (no eddy viscosity; the ground relaxed toward the log law)
     closure: ClosureParameters | None = None
+    #: the projection's preconditioner: 'multigrid' or 'mic0' (`physics.pressure`)
+    pressure_solver: str = "multigrid"
+    #: 'sorted': float32 particles kept in cell order, P2G in slabs three apart, G2P with
+    #: shared stencils (`kernels.transfer`); 'chunked': the first release's float64
+    #: particles in arrival order and P2G into private copies of the grids
+    particle_layout: str = "sorted"
 
+
+PARTICLE_LAYOUTS = ("sorted", "chunked")
 
 #: A cell with fewer than this times the target particle count is refilled ...
 RESEED_BELOW = 0.75
@@ -127,14 +140,28 @@ class FlipWind(Wind):
         if params.transfer not in ("flip", "apic"):
             raise ValueError(f"unknown transfer {params.transfer!r}; 'flip' or 'apic'")
         self.apic = params.transfer == "apic"
+        if params.particle_layout not in PARTICLE_LAYOUTS:
+            raise ValueError(
+                f"unknown particle layout {params.particle_layout!r}; one of {PARTICLE_LAYOUTS}"
+            )
+        self.sorted = params.particle_layout == "sorted"
         self.u = np.zeros((nx + 1, ny, nz))
         self.v = np.zeros((nx, ny + 1, nz))
         self.w = np.zeros((nx, ny, nz + 1))
-        self._weights = (np.zeros_like(self.u), np.zeros_like(self.v), np.zeros_like(self.w))
-        # P2G's private copies of the face grids (values and weights), one per chunk
-        faces = self.u.size + self.v.size + self.w.size
-        self._p2g_private = np.zeros((P2G_CHUNKS, 2 * faces))
-        self.projection = Projection(self.shape, self.y_periodic, params.pressure_rtol)
+        if self.sorted:
+            # P2G's weighted sums and weights, (*face grid, 2) each; slab_start (nx + 1,):
+            # the first particle row of each x slab of cells in the stored order
+            self._sums = tuple(np.zeros(g.shape + (2,)) for g in (self.u, self.v, self.w))
+            self._p2g_private = np.zeros((0, 0))
+            self.slab_start = np.zeros(nx + 1, dtype=np.int64)
+        else:
+            self._weights = tuple(np.zeros_like(g) for g in (self.u, self.v, self.w))
+            # P2G's private copies of the face grids (values and weights), one per chunk
+            faces = self.u.size + self.v.size + self.w.size
+            self._p2g_private = np.zeros((P2G_CHUNKS, 2 * faces))
+        self.projection = Projection(
+            self.shape, self.y_periodic, params.pressure_rtol, params.pressure_solver
+        )
         self.grid_exchange = GridExchange(self.origin, h, self.shape, self.y_periodic)
         self._exchange_points = None  # the drag points of the current wind step
         self.momentum_lost = np.zeros(3)
@@ -148,13 +175,16 @@ class FlipWind(Wind):
             fields["tke"] = (2,)
         cells = nx * ny * nz
         # 10% spare: the count per cell moves within the band without regrowing buffers
+        dtypes = {"position": np.float32, "velocity": np.float32} if self.sorted else None
         self.particles = ParticleStore(
-            fields, capacity=int(1.1 * cells * params.particles_per_cell)
+            fields, capacity=int(1.1 * cells * params.particles_per_cell), dtypes=dtypes
         )
         for first in range(0, cells, 1 << 15):  # in chunks: small temporaries
             chunk = np.arange(first, min(first + (1 << 15), cells))
             position, velocity = self._seed_cells(chunk, params.particles_per_cell, t)
             self._append(position, velocity, self._inflow_tke(position[:, 2], t))
+        if self.sorted:
+            self._sort_by_cell()
         self._to_grid()
         self._boundaries(t)
 
@@ -238,6 +268,8 @@ class FlipWind(Wind):
         if self.params.tke is not None:
             fields["tke"] = state.tke
         self.particles.replace(**fields)
+        if self.sorted:
+            self._sort_by_cell()  # the saved order already is: the identity
         self.u[:], self.v[:], self.w[:] = state.u, state.v, state.w
         self.projection.pressure[:] = state.pressure
         self.rng.bit_generator.state = json.loads(bytes(state.rng).decode())
@@ -267,12 +299,12 @@ class FlipWind(Wind):
 
     def cfl_dt(self, cfl: float) -> float:
         """Largest step moving nothing more than `cfl` cells, s (grid and particles)."""
+        particles = 0.0
+        if self.particle_count:
+            with threads_for("max_abs", self.particle_count):
+                particles = float(max_abs(self.velocity, np.empty(P2G_CHUNKS)))
         speed = max(
-            np.abs(self.u).max(),
-            np.abs(self.v).max(),
-            np.abs(self.w).max(),
-            float(np.abs(self.velocity).max()) if self.particle_count else 0.0,
-            1e-6,
+            np.abs(self.u).max(), np.abs(self.v).max(), np.abs(self.w).max(), particles, 1e-6
         )
         return cfl * self.h / speed
 
@@ -294,19 +326,47 @@ class FlipWind(Wind):
             self.v[:, ny, :] = 0.0
 
     def project(self) -> None:
-        """Make the grid divergence-free [Bridson 2015, ch. 5] (MIC(0)-PCG, warm start)."""
+        """Make the grid divergence-free [Bridson 2015, ch. 5] (preconditioned CG, warm
+        start: `physics.pressure`)."""
         self.projection(self.u, self.v, self.w)
+
+    def _sort_by_cell(self) -> None:
+        """Put the particles in cell order (the sorted layout) and set slab_start."""
+        nx, ny, nz = self.shape
+        n = self.particle_count
+        source = np.empty(n, dtype=np.int32)
+        cell_of = np.empty(n, dtype=np.int32)
+        counts = np.zeros(self.shape, dtype=np.int64)
+        hi = self.origin + np.array(self.shape) * self.h
+        kept = sort_into_cells(
+            self.position, self.origin, hi, self.y_periodic, 1e-6 * self.h, self.origin,
+            self.h, source, counts, cell_of,
+        )  # fmt: skip
+        self._reorder(source[:kept], cell_of[:kept])
+
+    def _reorder(self, source: np.ndarray, cell_of: np.ndarray) -> None:
+        """Rows `source` (m,) of the store, in the order of their cells cell_of (m,)
+        (stable), and the slabs' first rows."""
+        nx, ny, nz = self.shape
+        order = np.empty(len(source), dtype=np.int32)
+        cell_start = np.empty(nx * ny * nz + 1, dtype=np.int64)
+        cell_order(source, cell_of, nx * ny * nz, order, cell_start)
+        with threads_for("gather_rows", len(order)):
+            self.particles.reorder(order)
+        self.slab_start[:] = cell_start[:: ny * nz]
 
     def _keep_particles(self, t: float) -> None:
         """Delete particles past the outflow; wrap or clamp y; clamp z; keep the count
-        per cell in [reseed_below, thin_above] x target."""
+        per cell in [reseed_below, thin_above] x target; in the sorted layout, leave
+        the particles in cell order."""
         p, h = self.params, self.h
         nx, ny, nz = self.shape
         lo = self.origin
         hi = self.origin + np.array(self.shape) * h
         n = self.particle_count
-        source = np.empty(n, dtype=np.int64)
-        cell_of = np.empty(n, dtype=np.int64)
+        index = np.int32 if self.sorted else np.int64
+        source = np.empty(n, dtype=index)
+        cell_of = np.empty(n, dtype=index)
         counts = np.zeros(self.shape, dtype=np.int64)
         kept = sort_into_cells(
             self.position,
@@ -328,9 +388,11 @@ class FlipWind(Wind):
         if crowded.size:
             keep = thin_crowded(cell_of, crowded, flat.size, target, self.rng)
             source, cell_of = source[keep], cell_of[keep]
-        self.particles.keep(source)
+        if not self.sorted:
+            self.particles.keep(source)
         # refill sparse cells with the grid velocity
         sparse = np.flatnonzero(flat < RESEED_BELOW * target)
+        cells = np.zeros(0, dtype=index)
         if sparse.size:
             missing = target - flat[sparse]
             cells = np.repeat(sparse, missing)
@@ -344,10 +406,17 @@ class FlipWind(Wind):
             if p.tke is not None:
                 # from the neighbours; in the inflow column, the approaching wind's
                 floors = (p.tke.k_floor, p.tke.eps_floor)
-                tke = neighbour_means(self.tke, cell_of, cells, self.shape, self.y_periodic, floors)
+                kept_tke = self.tke[source] if self.sorted else self.tke
+                tke = neighbour_means(kept_tke, cell_of, cells, self.shape, self.y_periodic, floors)
                 entering = i == 0
                 tke[entering] = self._inflow_tke(new[entering, 2], t)
             self._append(new, vel, tke)
+        if self.sorted:
+            # the kept rows and the new ones (appended after row n), in cell order
+            new_rows = np.arange(n, n + len(cells), dtype=index)
+            self._reorder(
+                np.concatenate([source, new_rows]), np.concatenate([cell_of, cells.astype(index)])
+            )
 
     def grid_velocity(self, points: np.ndarray) -> np.ndarray:
         """(n, 3) m/s: the grid velocity at points (n, 3) m."""
@@ -444,14 +513,24 @@ class FlipWind(Wind):
         return self.mean_wind.peak_speed()
 
     def memory_bytes(self) -> int:
-        """The particles (twice, for the step's copies), the grids and P2G's copies."""
+        """The particles (twice: the step's copies, or the sorted layout's second
+        buffers), the grids and P2G's copies."""
         grids = self.u.nbytes + self.v.nbytes + self.w.nbytes
-        particles = self.position.nbytes + self.velocity.nbytes
+        particles = self.particle_count * self.particles.nbytes
         return 2 * particles + 12 * grids + self._p2g_private.nbytes
 
     # --- the step ----------------------------------------------------------------------
     def _to_grid(self) -> None:
         """P2G; faces no particle touches keep their last velocity."""
+        if self.sorted:
+            with threads_for("p2g", self.particle_count):
+                particles_to_grid_sorted(
+                    self.position, self.velocity, self.slab_start, self.origin, self.h,
+                    self.y_periodic, *self._sums, self.affine,
+                )  # fmt: skip
+                for sums, grid in zip(self._sums, (self.u, self.v, self.w), strict=True):
+                    finish_p2g(sums, grid)
+            return
         prev = (self.u.copy(), self.v.copy(), self.w.copy())
         wu, wv, ww = self._weights
         with threads_for("p2g", self.particle_count):
@@ -568,6 +647,11 @@ class FlipWind(Wind):
                 dt,
                 self.velocity,
             )
+        elif self.sorted:
+            g2p_advect_sorted(
+                self.u, self.v, self.w, *saved, self.position, self.velocity, self.origin, h,
+                self.y_periodic, self.params.flip_ratio, dt,
+            )  # fmt: skip
         else:
             grid_to_particles_and_advect(
                 self.u,

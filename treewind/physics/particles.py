@@ -6,8 +6,11 @@ store keeps one buffer per field with room to spare, and hands out views of the 
 `count` rows. Deleting compacts the buffers in place; appending writes into the spare
 rows (the buffers grow by a quarter when full).
 
-Fields are float64, each (capacity, *shape) with a per-particle shape such as (3,) for
-a position or () for a scalar like the turbulent kinetic energy k.
+Fields are float64 unless the store is given another dtype per field (the FLIP wind's
+sorted layout keeps positions and velocities as float32), each (capacity, *shape) with a
+per-particle shape such as (3,) for a position or () for a scalar like the turbulent
+kinetic energy k. `reorder` rearranges the rows (the sorted layout's cell order) through
+a second buffer per field, swapped with the first.
 
 Below the store: per-cell statistics of particle values (the cells' tke for slices,
 the neighbours' tke for reseeded particles) and the random thinning of crowded cells.
@@ -15,6 +18,8 @@ the neighbours' tke for reseeded particles) and the random thinning of crowded c
 
 import numpy as np
 from numba import njit
+
+from treewind.kernels.transfer import gather_rows
 
 
 @njit(cache=True)
@@ -30,11 +35,15 @@ def _compact(buffer, source, count):
 class ParticleStore:
     """Per-particle fields of one particle set, sharing one count."""
 
-    def __init__(self, fields: dict[str, tuple], capacity: int = 0):
+    def __init__(self, fields: dict[str, tuple], capacity: int = 0, dtypes=None):
         self._shapes = {name: tuple(shape) for name, shape in fields.items()}
+        dtypes = dtypes or {}
+        self._dtypes = {name: np.dtype(dtypes.get(name, np.float64)) for name in fields}
         self._buffers = {
-            name: np.zeros((max(capacity, 1), *shape)) for name, shape in self._shapes.items()
+            name: np.zeros((max(capacity, 1), *shape), dtype=self._dtypes[name])
+            for name, shape in self._shapes.items()
         }
+        self._spare = {}  # reorder's second buffers, made on first use
         self.count = 0
 
     def __getitem__(self, name: str) -> np.ndarray:
@@ -48,16 +57,20 @@ class ParticleStore:
     @property
     def nbytes(self) -> int:
         """Bytes held per live particle over all fields (buffers' spare rows excluded)."""
-        return sum(8 * int(np.prod(shape, dtype=np.int64)) for shape in self._shapes.values())
+        return sum(
+            self._dtypes[name].itemsize * int(np.prod(shape, dtype=np.int64))
+            for name, shape in self._shapes.items()
+        )
 
     def _reserve(self, count: int) -> None:
         if count <= self.capacity:
             return
         capacity = max(count, self.capacity + self.capacity // 4 + 16)
         for name, old in self._buffers.items():
-            grown = np.zeros((capacity, *self._shapes[name]))
+            grown = np.zeros((capacity, *self._shapes[name]), dtype=self._dtypes[name])
             grown[: self.count] = old[: self.count]
             self._buffers[name] = grown
+        self._spare = {}
 
     def append(self, **values: np.ndarray) -> None:
         """Add rows; every field must be given, with the same number of rows."""
@@ -79,6 +92,20 @@ class ParticleStore:
         for buffer in self._buffers.values():
             _compact(buffer, source, kept)
         self.count = kept
+
+    def reorder(self, order: np.ndarray) -> None:
+        """Keep the rows `order` (m,) int, in that order (any rows below the count, each
+        at most once), through the second buffers."""
+        m = len(order)
+        for name, buffer in self._buffers.items():
+            spare = self._spare.get(name)
+            if spare is None or spare.shape != buffer.shape:
+                spare = np.empty_like(buffer)
+            flat_in = buffer.reshape(len(buffer), -1)
+            flat_out = spare.reshape(len(spare), -1)
+            gather_rows(flat_in, order, flat_out[:m])
+            self._buffers[name], self._spare[name] = spare, buffer
+        self.count = m
 
     def truncate(self, count: int) -> None:
         """Keep the first `count` rows (the caller has compacted them)."""
