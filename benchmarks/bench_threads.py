@@ -14,11 +14,8 @@ the FLIP step at 1 and 2 threads.
   beside SERIAL_SECONDS_PER_ITEM, the table `threads_for` decides with.
 """
 
-import json
 import multiprocessing
-import os
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -137,14 +134,14 @@ def _pcg_iteration(flip):
 
 
 def _g2p(flip):
-    from treewind.kernels.transfer import grid_to_particles_and_advect
+    from treewind.kernels.transfer import g2p_advect_sorted
 
     saved = (flip.u.copy(), flip.v.copy(), flip.w.copy())
     position, velocity = flip.position.copy(), flip.velocity.copy()
 
     def call(n=None):
         n = len(position) if n is None else n
-        grid_to_particles_and_advect(
+        g2p_advect_sorted(
             flip.u, flip.v, flip.w, *saved, position[:n], velocity[:n], flip.origin, flip.h,
             flip.y_periodic, 0.95, 0.05,
         )  # fmt: skip
@@ -204,6 +201,12 @@ def per_kernel() -> list[dict]:
     zero, strain = np.zeros(flip.shape), np.full(n, 0.01)
     wu, wv, ww = (np.empty_like(g) for g in (flip.u, flip.v, flip.w))
     u, v, w = flip.u.copy(), flip.v.copy(), flip.w.copy()
+    order_all = np.arange(n, dtype=np.int32)
+    rows_out = np.empty_like(flip.position)
+    from treewind.kernels import multigrid as km
+
+    hierarchy = flip.projection.hierarchy
+    smooth_x, smooth_r = np.zeros(flip.shape), np.ones(flip.shape)
     small = _box((32, 16, 16))
     cell_start = np.zeros(int(np.prod(small.shape)) + 1, dtype=np.int64)
     order = np.empty(small.particle_count, dtype=np.int64)
@@ -215,9 +218,13 @@ def per_kernel() -> list[dict]:
         "pcg": (cells, _pcg_iteration(flip)),
         "subtract_gradient": (cells, lambda: kp.subtract_gradient(
             zero, u, v, w, True, True)),
-        "p2g": (n, lambda: kt.particles_to_grid(
-            flip.position, flip.velocity, flip.origin, 1.0, True, u, v, w, wu, wv, ww,
-            flip._p2g_private, flip.affine)),
+        "p2g": (n, lambda: kt.particles_to_grid_sorted(
+            flip.position, flip.velocity, flip.slab_start, flip.origin, 1.0, True,
+            *flip._sums, flip.affine)),
+        "max_abs": (n, lambda: kt.max_abs(flip.velocity, np.empty(2))),
+        "gather_rows": (n, lambda: kt.gather_rows(flip.position, order_all, rows_out)),
+        "multigrid": (cells, lambda: km._smooth_finest(
+            0, smooth_x, smooth_r, hierarchy.diag[0], True)),
         "g2p": (n, _g2p(flip)),
         "sample_velocity": (n, lambda: kt.sample_velocity(
             flip.u, flip.v, flip.w, flip.position, flip.origin, 1.0, True, vel)),
@@ -339,22 +346,6 @@ def _branch_call(kb, model, f, d, force, point):
     return call
 
 
-def flip_step_by_threads() -> list[dict]:
-    """The 64 x 32 x 32 FLIP step of bench_flip with NUMBA_NUM_THREADS 1 and 2, each in
-    its own process."""
-    rows = []
-    for threads in (1, 2):
-        env = dict(os.environ, NUMBA_NUM_THREADS=str(threads))
-        out = subprocess.run(
-            [sys.executable, str(HERE / "bench_flip.py"), "box", json.dumps([[64, 32, 32], 10])],
-            capture_output=True, text=True, check=True, env=env,
-        )  # fmt: skip
-        row = json.loads(out.stdout.strip().splitlines()[-1])
-        rows.append({"threads": threads, "median_s": row["median_s"], "min_s": row["min_s"],
-                     "repeats": row["repeats"], "stages_ms": row["stages_ms"]})  # fmt: skip
-    return rows
-
-
 def run() -> list[dict]:
     from treewind.kernels.threads import PARALLEL_MIN_SECONDS
 
@@ -389,12 +380,6 @@ def run() -> list[dict]:
             "min_s": k["serial_s_per_item"] * k["items"], "repeats": 0,
             "rate": f"1 thread {k['serial_s_per_item'] * 1e9:.1f} ns/item (table"
                     f" {k['table_s_per_item'] * 1e9:.1f}); 2 threads {k['speedup_2_threads']:.2f}x",
-        })  # fmt: skip
-    for r in flip_step_by_threads():
-        rows.append({
-            "benchmark": f"FLIP step 64x32x32, NUMBA_NUM_THREADS={r['threads']}",
-            "median_s": r["median_s"], "min_s": r["min_s"], "repeats": r["repeats"],
-            "rate": "stages ms: " + ", ".join(f"{k} {v:.1f}" for k, v in r["stages_ms"].items()),
         })  # fmt: skip
     return rows
 

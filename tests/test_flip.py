@@ -34,11 +34,14 @@ def run(flip, steps, cfl=1.0):
     return flip
 
 
+@pytest.mark.parametrize("solver", ["multigrid", "mic0"])
 @pytest.mark.parametrize("lateral", ["periodic", "slip"])
-def test_projection_makes_a_random_field_divergence_free(lateral):
-    """After projection max |div u| < 1e-4 U / h [Bridson 2015, §5]; the PCG residual
-    meets its tolerance and the solution solves the Poisson system."""
-    flip = box(lateral)
+def test_projection_makes_a_random_field_divergence_free(lateral, solver):
+    """After projection to a relative residual of 1e-6, max |div u| < 1e-4 U / h
+    [Bridson 2015, §5] (the default 1e-3 is chosen by its effect on the validation
+    cases, not on a random field); the CG residual meets its tolerance and the solution
+    solves the Poisson system, with either preconditioner."""
+    flip = box(lateral, pressure_rtol=1e-6, pressure_solver=solver)
     rng = np.random.default_rng(0)
     for grid in (flip.u, flip.v, flip.w):
         grid[:] = U0 * rng.normal(size=grid.shape)
@@ -126,7 +129,12 @@ def porous_block(centre=(6.0, 0.0, 4.0), half=1.5, rate=8.0, spacing=0.5):
 
 def test_porous_block_slows_the_flow_inside_and_keeps_mass():
     """With the block's drag every step, the flow slows inside it and speeds up around
-    it, and the projected field stays divergence-free (mass is conserved)."""
+    it, and mass is conserved: the volume flux through every x plane is the inflow's.
+
+    The bound 1e-4 of the inflow's flux: at the default pressure tolerance (1e-3 of the
+    step's divergence, chosen by its effect on the validation cases) the residual
+    divergence moves a plane's flux by 4e-5 of the inflow's here (1.3e-7 at 1e-5): the
+    bound holds that with a margin of 2.5 and fails a projection ten times looser."""
     block = porous_block()
     flip = box(size=(16.0, 8.0, 8.0), body=block)
     t = 0.0
@@ -138,7 +146,8 @@ def test_porous_block_slows_the_flow_inside_and_keeps_mass():
     beside = flip.grid_velocity(np.array([[6.0, 3.5, 4.0]]))[0, 0]
     assert inside < 0.8 * U0
     assert beside > U0
-    assert np.abs(flip.divergence()).max() * flip.h / U0 < 1e-4
+    flux = flip.u.sum(axis=(1, 2)) * flip.h**2  # m^3/s through each x plane of faces
+    assert np.abs(flux / flux[0] - 1.0).max() < 1e-4
 
 
 def _affine_round_trip(transfer, layout="sorted"):
@@ -195,5 +204,44 @@ def test_apic_transfers_an_affine_field_exactly(layout):
 
 def test_apic_free_stream():
     flip = run(box(transfer="apic"), 100)
+    assert np.abs(flip.u / U0 - 1.0).max() < 0.01
+    assert np.abs(flip.divergence()).max() * flip.h / U0 < 1e-4
+
+
+def test_the_sorted_layout_keeps_cell_order_and_its_p2g_is_the_chunked_one():
+    """After steps (particles leaving, reseeded and thinned), the sorted layout's
+    particles are in cell order and slab_start gives each x slab's rows; its P2G (three
+    passes of slabs three apart) gives the chunked P2G's faces on the same particles to
+    round-off (the sums only change order), with no private copies of the grids."""
+    from treewind.kernels.transfer import P2G_CHUNKS, particles_to_grid
+
+    flip = run(box(), 12)
+    assert flip.particles["position"].dtype == np.float32
+    g = np.floor((flip.position.astype(np.float64) - flip.origin) / flip.h).astype(np.int64)
+    nx, ny, nz = flip.shape
+    cell = (g[:, 0] * ny + g[:, 1]) * nz + g[:, 2]
+    assert np.all(np.diff(cell) >= 0)
+    np.testing.assert_array_equal(flip.slab_start, np.searchsorted(g[:, 0], np.arange(nx + 1)))
+    flip._to_grid()
+    sorted_faces = [grid.copy() for grid in (flip.u, flip.v, flip.w)]
+    grids = [np.zeros_like(grid) for grid in sorted_faces]
+    weights = [np.zeros_like(grid) for grid in sorted_faces]
+    faces = sum(grid.size for grid in grids)
+    particles_to_grid(
+        flip.position.astype(np.float64), flip.velocity.astype(np.float64), flip.origin,
+        flip.h, flip.y_periodic, *grids, *weights, np.zeros((P2G_CHUNKS, 2 * faces)),
+        np.zeros((0, 3, 3)),
+    )  # fmt: skip
+    for got, want, weight in zip(sorted_faces, grids, weights, strict=True):
+        reached = weight > 0
+        np.testing.assert_allclose(got[reached], want[reached], rtol=0, atol=1e-12 * U0)
+
+
+@pytest.mark.parametrize("layout", ["sorted", "chunked"])
+def test_both_layouts_hold_the_free_stream(layout):
+    """A uniform inflow stays uniform (1%) and divergence-free in either particle layout
+    (the first release's is kept for comparison: `wind.particle_layout`)."""
+    flip = run(box(particle_layout=layout, pressure_solver="mic0" if layout == "chunked"
+                   else "multigrid"), 40)  # fmt: skip
     assert np.abs(flip.u / U0 - 1.0).max() < 0.01
     assert np.abs(flip.divergence()).max() * flip.h / U0 < 1e-4

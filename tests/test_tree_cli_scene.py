@@ -126,3 +126,31 @@ def test_unreadable_tree_files_fail_cleanly(tmp_path, name, content):
     assert result.exit_code == 2, result.output
     assert name in result.output
     assert result.exception is None or isinstance(result.exception, SystemExit)
+
+
+def test_a_stand_built_in_worker_processes_is_the_serial_one(monkeypatch):
+    """From `scene.PARALLEL_TREES` trees the stand is grown in forked worker processes
+    (issue 20); each tree depends only on its spec and seed, so every array of every
+    tree is the same as when they are grown one after the other."""
+    import treewind.scene as scene
+
+    config = parse_config(
+        """
+stand:
+  layout: grid
+  rows: 2
+  cols: 2
+  spacing: [6.0, 6.0]
+  origin: [10.0, 0.0]
+  tree: {source: weberpenn, species: quaking_aspen, params: {Levels: 2, 1Branches: 12}}
+"""
+    )
+    assert 4 >= scene.PARALLEL_TREES
+    parallel = build_stand(config)
+    monkeypatch.setattr(scene, "PARALLEL_TREES", 10**9)
+    serial = build_stand(config)
+    assert len(parallel.trees) == len(serial.trees) == 4
+    for a, b in zip(parallel.trees, serial.trees, strict=True):
+        for name, value in vars(a).items():
+            if isinstance(value, np.ndarray):
+                np.testing.assert_array_equal(value, getattr(b, name), err_msg=name)

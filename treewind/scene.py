@@ -6,6 +6,10 @@ Seeds: tree i gets its configured `seed`, or else the i-th seed spawned from the
 stand's trees as a group (each tree still differs). Same config, same trees.
 """
 
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
+
 import numpy as np
 
 from treewind.config import (
@@ -75,6 +79,38 @@ def tree_spec(source, default_material: MaterialConfig) -> TreeSpec:
     raise TypeError(f"not a tree source: {type(source).__name__}")
 
 
+#: From this many trees the stand is built in worker processes, one per core (issue 20:
+#: Weber-Penn growth is per-stem Python, ~0.15 s a tree on the 2-core machine kind).
+PARALLEL_TREES = 4
+
+
+def _build_trees(specs: list, seeds, progress=None) -> list:
+    """build_tree(spec, seed) for each tree, in order; in forked worker processes when
+    there are enough trees and cores. Each tree depends only on its spec and seed, so
+    the trees are the same either way."""
+    n = len(specs)
+    workers = min(os.cpu_count() or 1, n)
+    serial = n < PARALLEL_TREES or workers < 2 or multiprocessing.current_process().daemon
+    if serial or "fork" not in multiprocessing.get_all_start_methods():
+        trees = []
+        for i, spec in enumerate(specs):
+            trees.append(build_tree(spec, seeds[i]))
+            if progress is not None:
+                progress(i + 1, n)
+        return trees
+    context = multiprocessing.get_context("fork")
+    with ProcessPoolExecutor(workers, mp_context=context) as pool:
+        futures = [
+            pool.submit(build_tree, spec, seed) for spec, seed in zip(specs, seeds, strict=True)
+        ]
+        trees = []
+        for i, future in enumerate(futures):
+            trees.append(future.result())
+            if progress is not None:
+                progress(i + 1, n)
+    return trees
+
+
 def build_stand(config: TreewindConfig, progress=None) -> Stand:
     """Every tree of the config, placed in the world. `progress(i, n)` is called per tree."""
     placements = []  # (source, (x, y, z), rotation in degrees)
@@ -101,11 +137,8 @@ def build_stand(config: TreewindConfig, progress=None) -> Stand:
     for i, source in enumerate(config.trees):
         if source.seed is not None:
             seeds[i] = source.seed
-    trees = []
-    for i, (source, _, _) in enumerate(placements):
-        trees.append(build_tree(tree_spec(source, config.branches.material), seeds[i]))
-        if progress is not None:
-            progress(i + 1, len(placements))
+    specs = [tree_spec(source, config.branches.material) for source, _, _ in placements]
+    trees = _build_trees(specs, seeds, progress)
     position = np.array([p for _, p, _ in placements], dtype=np.float64).reshape(-1, 3)
     rotation = np.radians([r for _, _, r in placements]).astype(np.float64)
     return Stand(trees=trees, position=position, rotation=rotation)

@@ -115,7 +115,14 @@ class WindConfig(StrictModel):
         0.95, ge=0, le=1, description="FLIP/PIC blend of the grid-to-particle transfer."
     )
     pressure_tolerance: float = Field(
-        1e-5, gt=0, lt=1, description="Relative residual at which the pressure solve stops."
+        1e-3,
+        gt=0,
+        lt=1,
+        description="Relative residual |r|/|b| at which the pressure solve stops. 1e-3 (5"
+        " multigrid iterations on the 64 x 32 x 32 box, against 9 at 1e-5) changed the"
+        " porous fence's wake by at most 0.001 u0 and the canopy's mean profile by"
+        " 0.0007 u_h (attenuation 2.268 against 2.270), less than the round-off of float32"
+        " particles does (issue 20).",
     )
     pressure_solver: Literal["multigrid", "mic0"] = Field(
         "multigrid",

@@ -62,6 +62,7 @@ SERIAL_SECONDS_PER_ITEM = {
     "sample_velocity": 55e-9,
     "max_abs": 1.0e-9,
     "gather_rows": 4.0e-9,
+    "sort_cells": 10e-9,
     "sample_points": 100e-9,
     "spread_points": 72e-9,
     "cell_strain": 3.5e-9,

@@ -29,7 +29,7 @@ from treewind.kernels.threads import threads_for
 from treewind.kernels.transfer import (
     P2G_CHUNKS,
     advect_rk2,
-    cell_order,
+    cell_order_chunked,
     finish_p2g,
     g2p_advect_sorted,
     grid_to_particles_and_advect,
@@ -39,6 +39,7 @@ from treewind.kernels.transfer import (
     particles_to_grid_sorted,
     sample_velocity,
     sort_into_cells,
+    sort_into_cells_chunked,
 )
 from treewind.kernels.turbulence import cell_mean_tke, sample_cell_pairs, sample_cells
 from treewind.physics.closure import ClosureParameters, SubgridClosure
@@ -179,8 +180,8 @@ class FlipWind(Wind):
         self.particles = ParticleStore(
             fields, capacity=int(1.1 * cells * params.particles_per_cell), dtypes=dtypes
         )
-        for first in range(0, cells, 1 << 15):  # in chunks: small temporaries
-            chunk = np.arange(first, min(first + (1 << 15), cells))
+        for first in range(0, cells, 1 << 12):  # in chunks: small temporaries
+            chunk = np.arange(first, min(first + (1 << 12), cells))
             position, velocity = self._seed_cells(chunk, params.particles_per_cell, t)
             self._append(position, velocity, self._inflow_tke(position[:, 2], t))
         if self.sorted:
@@ -348,9 +349,13 @@ class FlipWind(Wind):
         """Rows `source` (m,) of the store, in the order of their cells cell_of (m,)
         (stable), and the slabs' first rows."""
         nx, ny, nz = self.shape
+        cells = nx * ny * nz
         order = np.empty(len(source), dtype=np.int32)
-        cell_start = np.empty(nx * ny * nz + 1, dtype=np.int64)
-        cell_order(source, cell_of, nx * ny * nz, order, cell_start)
+        cell_start = np.empty(cells + 1, dtype=np.int64)
+        with threads_for("sort_cells", len(source)):
+            cell_order_chunked(
+                source, cell_of, cells, order, cell_start, np.empty((P2G_CHUNKS, cells), np.int64)
+            )
         with threads_for("gather_rows", len(order)):
             self.particles.reorder(order)
         self.slab_start[:] = cell_start[:: ny * nz]
@@ -368,18 +373,18 @@ class FlipWind(Wind):
         source = np.empty(n, dtype=index)
         cell_of = np.empty(n, dtype=index)
         counts = np.zeros(self.shape, dtype=np.int64)
-        kept = sort_into_cells(
-            self.position,
-            lo,
-            hi,
-            self.y_periodic,
-            1e-6 * h,
-            self.origin,
-            h,
-            source,
-            counts,
-            cell_of,
-        )
+        if self.sorted:
+            scratch = np.empty((P2G_CHUNKS, *self.shape), dtype=np.int64)
+            with threads_for("sort_cells", n):
+                kept = sort_into_cells_chunked(
+                    self.position, lo, hi, self.y_periodic, 1e-6 * h, self.origin, h,
+                    source, counts, cell_of, scratch,
+                )  # fmt: skip
+        else:
+            kept = sort_into_cells(
+                self.position, lo, hi, self.y_periodic, 1e-6 * h, self.origin, h, source,
+                counts, cell_of,
+            )  # fmt: skip
         source, cell_of = source[:kept], cell_of[:kept]
         target = p.particles_per_cell
         flat = counts.ravel()
