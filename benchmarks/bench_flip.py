@@ -1,7 +1,7 @@
 """FLIP wind solver (issue 20): ms per step and per stage on empty wind boxes (uniform
 inflow, open outflow, 8 particles per cell) at three sizes, each with treewind's path
-(multigrid-preconditioned projection, sorted float32 particles) and the first release's
-(MIC(0) projection, chunked float64 particles) kept as options, at 1 and 2 numba
+(multigrid-preconditioned projection to 1e-3, sorted float32 particles) and the first
+release's (MIC(0) projection to 1e-5, chunked float64 particles) kept as options, at 1 and 2 numba
 threads; the peer reference (a plain numba P2G + G2P + RK2 loop, no pressure:
 `reference_transfers.py`) timed in the same process as each box, so that the transfers'
 ratio to it does not depend on the machine's speed that day; peak memory per particle;
@@ -29,7 +29,10 @@ SIZES = (((32, 16, 16), 20), ((64, 32, 32), 10), ((128, 64, 64), 5))
 #: (label, FlipParameters changes): treewind's path and the first release's
 PATHS = (
     ("treewind", {}),
-    ("first release", {"pressure_solver": "mic0", "particle_layout": "chunked"}),
+    (
+        "first release",
+        {"pressure_solver": "mic0", "particle_layout": "chunked", "pressure_rtol": 1e-5},
+    ),
 )
 
 STAND_CONFIG = ROOT / "configs" / "stand18.yaml"
