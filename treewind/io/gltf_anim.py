@@ -26,6 +26,7 @@ it is applied here and nowhere else [DESIGN §6].
 """
 
 import os
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -128,7 +129,9 @@ def write_animated_glb(
         raise ValueError(f"{run.dir}: no cached frames to animate")
     count = int(len(topology["tree_first"]) - 1)
     trees = list(range(count)) if trees is None else list(trees)
-    loaded = [run.arrays(f, ("joint_rotation", "time")) for f in frames]
+    # two reader threads: the frames' decompression (zlib) runs without the GIL
+    with ThreadPoolExecutor(2) as pool:
+        loaded = list(pool.map(lambda f: run.arrays(f, ("joint_rotation", "time")), frames))
     joint_rotation = np.stack([a["joint_rotation"] for a in loaded]).astype(np.float64)
     times = np.array([a["time"] for a in loaded], dtype=np.float32)
     del loaded

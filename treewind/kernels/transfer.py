@@ -702,3 +702,73 @@ def cell_order_chunked(source, cell_of, cells, order, cell_start, chunk_counts):
             cell = cell_of[q]
             order[fill[cell]] = source[q]
             fill[cell] += 1
+
+
+@njit(cache=True, parallel=True)
+def classify_cells(position, lo, hi, y_periodic, margin, origin, h, shape, cell_of):
+    """`sort_into_cells` without the compaction, in parallel: y wrapped or clamped and z
+    clamped in place, and cell_of (n,) the flat cell (i ny + j) nz + k of each particle
+    (shape: (nx, ny, nz)), or -1 for those past the x ends (leaving)."""
+    nx, ny, nz = shape
+    width = hi[1] - lo[1]
+    for p in prange(position.shape[0]):
+        x = position[p, 0]
+        if x < lo[0] or x >= hi[0]:
+            cell_of[p] = -1
+            continue
+        y, z = position[p, 1], position[p, 2]
+        if y_periodic:
+            y = y - width * np.floor((y - lo[1]) / width)
+        else:
+            y = min(max(y, lo[1] + margin), hi[1] - margin)
+        z = min(max(z, lo[2] + margin), hi[2] - margin)
+        position[p, 1], position[p, 2] = y, z
+        i = min(max(int((x - origin[0]) / h), 0), nx - 1)
+        j = min(max(int((y - origin[1]) / h), 0), ny - 1)
+        k = min(max(int((z - origin[2]) / h), 0), nz - 1)
+        cell_of[p] = (i * ny + j) * nz + k
+
+
+@njit(cache=True, parallel=True)
+def count_cells(cell_of, chunk_counts):
+    """Particles per cell in fixed chunks of the rows: chunk_counts (c, cells) int64
+    (cell_of < 0 not counted); returns their sum over the chunks (cells,)."""
+    chunks, cells = chunk_counts.shape
+    m = cell_of.shape[0]
+    for c in prange(chunks):
+        row = chunk_counts[c]
+        row[:] = 0
+        for q in range(c * m // chunks, (c + 1) * m // chunks):
+            if cell_of[q] >= 0:
+                row[cell_of[q]] += 1
+    total = np.zeros(cells, dtype=np.int64)
+    for c in range(chunks):
+        total += chunk_counts[c]
+    return total
+
+
+@njit(cache=True, parallel=True)
+def order_rows_by_cell(cell_of, order, cell_start, chunk_counts):
+    """The rows with cell_of >= 0, in cell order and, within a cell, in row order:
+    order[:m] the rows, cell_start (cells + 1,) each cell's first place; chunk_counts
+    (c, cells) int64 as `count_cells` left it for this cell_of (rewritten here). Returns
+    m. The same order at any thread count (each chunk places its rows after those of
+    the earlier chunks in every cell)."""
+    chunks, cells = chunk_counts.shape
+    m = cell_of.shape[0]
+    cell_start[0] = 0
+    for cell in range(cells):
+        total = 0
+        for c in range(chunks):
+            here = chunk_counts[c, cell]
+            chunk_counts[c, cell] = cell_start[cell] + total  # this chunk's first place
+            total += here
+        cell_start[cell + 1] = cell_start[cell] + total
+    for c in prange(chunks):
+        fill = chunk_counts[c]
+        for q in range(c * m // chunks, (c + 1) * m // chunks):
+            cell = cell_of[q]
+            if cell >= 0:
+                order[fill[cell]] = q
+                fill[cell] += 1
+    return cell_start[cells]

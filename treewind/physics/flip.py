@@ -29,17 +29,18 @@ from treewind.kernels.threads import threads_for
 from treewind.kernels.transfer import (
     P2G_CHUNKS,
     advect_rk2,
-    cell_order_chunked,
+    classify_cells,
+    count_cells,
     finish_p2g,
     g2p_advect_sorted,
     grid_to_particles_and_advect,
     grid_to_particles_apic,
     max_abs,
+    order_rows_by_cell,
     particles_to_grid,
     particles_to_grid_sorted,
     sample_velocity,
     sort_into_cells,
-    sort_into_cells_chunked,
 )
 from treewind.kernels.turbulence import cell_mean_tke, sample_cell_pairs, sample_cells
 from treewind.physics.closure import ClosureParameters, SubgridClosure
@@ -333,58 +334,48 @@ class FlipWind(Wind):
 
     def _sort_by_cell(self) -> None:
         """Put the particles in cell order (the sorted layout) and set slab_start."""
-        nx, ny, nz = self.shape
-        n = self.particle_count
-        source = np.empty(n, dtype=np.int32)
-        cell_of = np.empty(n, dtype=np.int32)
-        counts = np.zeros(self.shape, dtype=np.int64)
         hi = self.origin + np.array(self.shape) * self.h
-        kept = sort_into_cells(
-            self.position, self.origin, hi, self.y_periodic, 1e-6 * self.h, self.origin,
-            self.h, source, counts, cell_of,
-        )  # fmt: skip
-        self._reorder(source[:kept], cell_of[:kept])
+        cell_of = np.empty(self.particle_count, dtype=np.int32)
+        with threads_for("sort_cells", len(cell_of)):
+            classify_cells(
+                self.position, self.origin, hi, self.y_periodic, 1e-6 * self.h, self.origin,
+                self.h, self.shape, cell_of,
+            )  # fmt: skip
+        self._reorder(cell_of)
 
-    def _reorder(self, source: np.ndarray, cell_of: np.ndarray) -> None:
-        """Rows `source` (m,) of the store, in the order of their cells cell_of (m,)
-        (stable), and the slabs' first rows."""
+    def _reorder(self, cell_of: np.ndarray) -> None:
+        """The store's rows with cell_of (rows,) >= 0, in cell order and within a cell in
+        row order; the others dropped; the slabs' first rows set."""
         nx, ny, nz = self.shape
         cells = nx * ny * nz
-        order = np.empty(len(source), dtype=np.int32)
+        chunk_counts = np.empty((P2G_CHUNKS, cells), dtype=np.int64)
+        order = np.empty(len(cell_of), dtype=np.int32)
         cell_start = np.empty(cells + 1, dtype=np.int64)
-        with threads_for("sort_cells", len(source)):
-            cell_order_chunked(
-                source, cell_of, cells, order, cell_start, np.empty((P2G_CHUNKS, cells), np.int64)
-            )
-        with threads_for("gather_rows", len(order)):
-            self.particles.reorder(order)
+        with threads_for("sort_cells", len(cell_of)):
+            count_cells(cell_of, chunk_counts)
+            kept = order_rows_by_cell(cell_of, order, cell_start, chunk_counts)
+        with threads_for("gather_rows", kept):
+            self.particles.reorder(order[:kept])
         self.slab_start[:] = cell_start[:: ny * nz]
 
     def _keep_particles(self, t: float) -> None:
         """Delete particles past the outflow; wrap or clamp y; clamp z; keep the count
         per cell in [reseed_below, thin_above] x target; in the sorted layout, leave
         the particles in cell order."""
+        if self.sorted:
+            self._keep_sorted(t)
+            return
         p, h = self.params, self.h
-        nx, ny, nz = self.shape
         lo = self.origin
         hi = self.origin + np.array(self.shape) * h
         n = self.particle_count
-        index = np.int32 if self.sorted else np.int64
-        source = np.empty(n, dtype=index)
-        cell_of = np.empty(n, dtype=index)
+        source = np.empty(n, dtype=np.int64)
+        cell_of = np.empty(n, dtype=np.int64)
         counts = np.zeros(self.shape, dtype=np.int64)
-        if self.sorted:
-            scratch = np.empty((P2G_CHUNKS, *self.shape), dtype=np.int64)
-            with threads_for("sort_cells", n):
-                kept = sort_into_cells_chunked(
-                    self.position, lo, hi, self.y_periodic, 1e-6 * h, self.origin, h,
-                    source, counts, cell_of, scratch,
-                )  # fmt: skip
-        else:
-            kept = sort_into_cells(
-                self.position, lo, hi, self.y_periodic, 1e-6 * h, self.origin, h, source,
-                counts, cell_of,
-            )  # fmt: skip
+        kept = sort_into_cells(
+            self.position, lo, hi, self.y_periodic, 1e-6 * h, self.origin, h, source,
+            counts, cell_of,
+        )  # fmt: skip
         source, cell_of = source[:kept], cell_of[:kept]
         target = p.particles_per_cell
         flat = counts.ravel()
@@ -393,35 +384,72 @@ class FlipWind(Wind):
         if crowded.size:
             keep = thin_crowded(cell_of, crowded, flat.size, target, self.rng)
             source, cell_of = source[keep], cell_of[keep]
-        if not self.sorted:
-            self.particles.keep(source)
+        self.particles.keep(source)
         # refill sparse cells with the grid velocity
+        self._reseed(flat, cell_of, self.tke, t)
+
+    def _keep_sorted(self, t: float) -> None:
+        """`_keep_particles` in the sorted layout, with the same choices (the same
+        random numbers, the same particles kept and made): every particle's cell in one
+        parallel pass (-1 for those leaving), crowded cells thinned by marking, the new
+        particles appended, then one counting sort of the rows by cell."""
+        p, h = self.params, self.h
+        cells = int(np.prod(self.shape))
+        hi = self.origin + np.array(self.shape) * h
+        n = self.particle_count
+        cell_of = np.empty(n, dtype=np.int32)
+        chunk_counts = np.empty((P2G_CHUNKS, cells), dtype=np.int64)
+        with threads_for("sort_cells", n):
+            classify_cells(
+                self.position, self.origin, hi, self.y_periodic, 1e-6 * h, self.origin, h,
+                self.shape, cell_of,
+            )  # fmt: skip
+            flat = count_cells(cell_of, chunk_counts)
+        target = p.particles_per_cell
+        crowded = np.flatnonzero(flat > THIN_ABOVE * target)
+        kept_rows = None
+        if crowded.size:
+            kept_rows = np.flatnonzero(cell_of >= 0)
+            keep = thin_crowded(cell_of[kept_rows], crowded, cells, target, self.rng)
+            cell_of[kept_rows[~keep]] = -1
+            kept_rows = kept_rows[keep]
+        kept_tke = None
+        if p.tke is not None:
+            if kept_rows is None:
+                kept_rows = np.flatnonzero(cell_of >= 0)
+            kept_tke = self.tke[kept_rows]
+        kept_cells = cell_of[kept_rows] if kept_rows is not None else cell_of
+        new_cells = self._reseed(flat, kept_cells, kept_tke, t)
+        # the kept rows and the new ones (appended after row n), in cell order
+        self._reorder(np.concatenate([cell_of, new_cells.astype(np.int32)]))
+
+    def _reseed(self, flat, cell_of, kept_tke, t: float) -> np.ndarray:
+        """Append particles to the cells below the band (flat (cells,): their counts),
+        with the grid velocity and, with tke, the kept particles' (cell_of, kept_tke)
+        neighbour means; returns the new particles' cells."""
+        p, h = self.params, self.h
+        nx, ny, nz = self.shape
+        target = p.particles_per_cell
         sparse = np.flatnonzero(flat < RESEED_BELOW * target)
-        cells = np.zeros(0, dtype=index)
-        if sparse.size:
-            missing = target - flat[sparse]
-            cells = np.repeat(sparse, missing)
-            i, rem = np.divmod(cells, ny * nz)
-            j, k = np.divmod(rem, nz)
-            new = self.origin + (np.column_stack([i, j, k]) + self.rng.random((len(cells), 3))) * h
-            vel = np.empty_like(new)
-            with threads_for("sample_velocity", len(new)):
-                sample_velocity(self.u, self.v, self.w, new, self.origin, h, self.y_periodic, vel)
-            tke = None
-            if p.tke is not None:
-                # from the neighbours; in the inflow column, the approaching wind's
-                floors = (p.tke.k_floor, p.tke.eps_floor)
-                kept_tke = self.tke[source] if self.sorted else self.tke
-                tke = neighbour_means(kept_tke, cell_of, cells, self.shape, self.y_periodic, floors)
-                entering = i == 0
-                tke[entering] = self._inflow_tke(new[entering, 2], t)
-            self._append(new, vel, tke)
-        if self.sorted:
-            # the kept rows and the new ones (appended after row n), in cell order
-            new_rows = np.arange(n, n + len(cells), dtype=index)
-            self._reorder(
-                np.concatenate([source, new_rows]), np.concatenate([cell_of, cells.astype(index)])
-            )
+        if not sparse.size:
+            return np.zeros(0, dtype=np.int64)
+        missing = target - flat[sparse]
+        cells = np.repeat(sparse, missing)
+        i, rem = np.divmod(cells, ny * nz)
+        j, k = np.divmod(rem, nz)
+        new = self.origin + (np.column_stack([i, j, k]) + self.rng.random((len(cells), 3))) * h
+        vel = np.empty_like(new)
+        with threads_for("sample_velocity", len(new)):
+            sample_velocity(self.u, self.v, self.w, new, self.origin, h, self.y_periodic, vel)
+        tke = None
+        if p.tke is not None:
+            # from the neighbours; in the inflow column, the approaching wind's
+            floors = (p.tke.k_floor, p.tke.eps_floor)
+            tke = neighbour_means(kept_tke, cell_of, cells, self.shape, self.y_periodic, floors)
+            entering = i == 0
+            tke[entering] = self._inflow_tke(new[entering, 2], t)
+        self._append(new, vel, tke)
+        return cells
 
     def grid_velocity(self, points: np.ndarray) -> np.ndarray:
         """(n, 3) m/s: the grid velocity at points (n, 3) m."""
