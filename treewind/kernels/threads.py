@@ -51,17 +51,20 @@ PARALLEL_MIN_SECONDS = 2e-3
 #: table ran 2.5-4x slower and are scaled by sample_velocity's ratio that day
 #: (287 and 201 ns against its 153). The closure's five (issue 19) likewise: measured
 #: on sorted particles of the 64x32x32 box on a day sample_velocity took 180 ns, scaled
-#: by 55/180.
+#: by 55/180. Issue 20's (the sorted layout's p2g and g2p, multigrid: one finest-level
+#: half sweep, max_abs, gather_rows) likewise, on a day it took 147 ns (scaled by 55/147);
+#: sort_cells (the reseeding's classification, counts and placement, per particle) is
+#: estimated from the stage's time.
 SERIAL_SECONDS_PER_ITEM = {
     "divergence": 0.6e-9,
     "pcg": 3.4e-9,
-    "multigrid": 3.0e-9,
+    "multigrid": 2.4e-9,
     "subtract_gradient": 0.8e-9,
-    "p2g": 58e-9,
-    "g2p": 130e-9,
+    "p2g": 38e-9,
+    "g2p": 86e-9,
     "sample_velocity": 55e-9,
-    "max_abs": 1.0e-9,
-    "gather_rows": 4.0e-9,
+    "max_abs": 2.1e-9,
+    "gather_rows": 1.8e-9,
     "sort_cells": 10e-9,
     "sample_points": 100e-9,
     "spread_points": 72e-9,
