@@ -123,10 +123,12 @@ def _box(shape, steps, changes) -> dict:
     }
 
 
-def _run_box(shape, steps, changes, threads: int) -> dict:
+def _in_process(kind: str, args: list, threads: int) -> dict:
+    """This file's `kind` ("box" or "stand") with `args`, in its own process with
+    NUMBA_NUM_THREADS=threads; its JSON result."""
     env = dict(os.environ, NUMBA_NUM_THREADS=str(threads))
     out = subprocess.run(
-        [sys.executable, __file__, "box", json.dumps([shape, steps, changes])],
+        [sys.executable, __file__, kind, json.dumps(args)],
         capture_output=True, text=True, check=True, env=env,
     )  # fmt: skip
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -138,7 +140,7 @@ def boxes() -> list[dict]:
     for shape, steps in SIZES:
         for label, changes in PATHS:
             for threads in (1, 2):
-                r = _run_box(shape, steps, changes, threads)
+                r = _in_process("box", [shape, steps, changes], threads)
                 results[shape, label, threads] = r
     for shape, _ in SIZES:
         new, old = results[shape, "treewind", 2], results[shape, "first release", 2]
@@ -279,21 +281,12 @@ def _stand(rows: int, cols: int, duration: float) -> dict:
     }
 
 
-def _run_stand(rows: int, cols: int, duration: float, threads: int) -> dict:
-    env = dict(os.environ, NUMBA_NUM_THREADS=str(threads))
-    out = subprocess.run(
-        [sys.executable, __file__, "stand", json.dumps([rows, cols, duration])],
-        capture_output=True, text=True, check=True, env=env,
-    )  # fmt: skip
-    return json.loads(out.stdout.strip().splitlines()[-1])
-
-
 def stands() -> list[dict]:
     """The coupled stand at three sizes and 1 and 2 threads; the full stand's row."""
     results = {}
     for rows, cols in STAND_SIZES:
         for threads in (1, 2):
-            results[rows, cols, threads] = _run_stand(rows, cols, 1.0, threads)
+            results[rows, cols, threads] = _in_process("stand", [rows, cols, 1.0], threads)
     full = results[STAND_SIZES[-1] + (2,)]
     out = [
         {
