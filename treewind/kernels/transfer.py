@@ -600,23 +600,6 @@ def finish_p2g(acc, grid):
             flat_g[f] = flat_a[f, 0] / flat_a[f, 1]
 
 
-@njit(cache=True)
-def cell_order(source, cell_of, cells, order, cell_start):
-    """Counting sort: order[:m] = source (m,) rearranged by cell_of (m,) (stable), and
-    cell_start (cells + 1,) the first row of each cell in that order."""
-    cell_start[:] = 0
-    m = cell_of.shape[0]
-    for q in range(m):
-        cell_start[cell_of[q] + 1] += 1
-    for c in range(cells):
-        cell_start[c + 1] += cell_start[c]
-    fill = cell_start[:cells].copy()
-    for q in range(m):
-        c = cell_of[q]
-        order[fill[c]] = source[q]
-        fill[c] += 1
-
-
 @njit(cache=True, parallel=True)
 def gather_rows(source, order, out):
     """out[i] = source[order[i]] for rows of 2D arrays (m, q)."""
@@ -642,66 +625,6 @@ def max_abs(values, partial):
                     m = a
         partial[c] = m
     return partial.max()
-
-
-@njit(cache=True, parallel=True)
-def sort_into_cells_chunked(
-    position, lo, hi, y_periodic, margin, origin, h, source, counts, cell_of, chunk_counts
-):
-    """`sort_into_cells` in P2G_CHUNKS fixed chunks of the particles, in parallel: the
-    same kept indices, cells and counts, bit for bit (each chunk compacts its own range,
-    then the chunks' results are joined in order). chunk_counts (c, nx, ny, nz) int64 is
-    scratch. Returns how many are kept."""
-    chunks = chunk_counts.shape[0]
-    n = position.shape[0]
-    kept_by_chunk = np.zeros(chunks, dtype=np.int64)
-    for c in prange(chunks):
-        start, stop = c * n // chunks, (c + 1) * n // chunks
-        kept_by_chunk[c] = sort_into_cells(
-            position[start:stop], lo, hi, y_periodic, margin, origin, h,
-            source[start:stop], chunk_counts[c], cell_of[start:stop],
-        )  # fmt: skip
-        for q in range(kept_by_chunk[c]):
-            source[start + q] += start  # indices within the chunk -> within all
-    kept = kept_by_chunk[0]
-    for c in range(1, chunks):  # join the chunks' kept rows, in order
-        start = c * n // chunks
-        for q in range(kept_by_chunk[c]):
-            source[kept + q] = source[start + q]
-            cell_of[kept + q] = cell_of[start + q]
-        kept += kept_by_chunk[c]
-    counts[:] = 0
-    for c in range(chunks):
-        counts += chunk_counts[c]
-    return kept
-
-
-@njit(cache=True, parallel=True)
-def cell_order_chunked(source, cell_of, cells, order, cell_start, chunk_counts):
-    """`cell_order` in fixed chunks of the rows, in parallel: each chunk counts its cells,
-    then writes its rows after those of the earlier chunks in each cell, so the order is
-    the serial stable one, bit for bit. chunk_counts (c, cells) int64 is scratch."""
-    chunks = chunk_counts.shape[0]
-    m = cell_of.shape[0]
-    for c in prange(chunks):
-        row = chunk_counts[c]
-        row[:] = 0
-        for q in range(c * m // chunks, (c + 1) * m // chunks):
-            row[cell_of[q]] += 1
-    cell_start[0] = 0
-    for cell in range(cells):
-        total = 0
-        for c in range(chunks):
-            here = chunk_counts[c, cell]
-            chunk_counts[c, cell] = cell_start[cell] + total  # this chunk's first row
-            total += here
-        cell_start[cell + 1] = cell_start[cell] + total
-    for c in prange(chunks):
-        fill = chunk_counts[c]
-        for q in range(c * m // chunks, (c + 1) * m // chunks):
-            cell = cell_of[q]
-            order[fill[cell]] = source[q]
-            fill[cell] += 1
 
 
 @njit(cache=True, parallel=True)
