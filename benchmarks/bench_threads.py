@@ -195,6 +195,7 @@ def per_kernel() -> list[dict]:
     flip = _box((64, 32, 32), tke=True)
     n, cells = flip.particle_count, int(np.prod(flip.shape))
     out = np.empty(flip.shape)
+    cell_pairs = np.empty(flip.shape + (2,))
     vel = np.empty((n, 3))
     q = np.empty(n)
     tke = flip.tke.copy()
@@ -232,6 +233,9 @@ def per_kernel() -> list[dict]:
             flip.u, flip.v, flip.w, 1, True, 1.0, 0.05, out)),
         "sample_cells": (n, lambda: ku.sample_cells(
             out, flip.position, flip.origin, 1.0, True, q)),
+        "cell_mean_tke": (n, lambda: ku.cell_mean_tke_sorted(
+            flip.position, flip.tke, flip.slab_start, flip.origin, 1.0, 1e-6, 1e-8,
+            cell_pairs)),
         "k_eps": (n, lambda: ku.advance_k_eps(
             tke, strain, 0.05, 0.09, 1.44, 1.92, 1e-6, 1e-8, 1e-6)),
         "strain_particles": (small.particle_count, lambda: ku.strain_from_particles(

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from treewind.kernels.pressure import apply_laplacian
-from treewind.parameters import default_flip_parameters
+from treewind.parameters import default_flip_parameters, default_tke_parameters
 from treewind.physics.exchange import StillPorousBody
 from treewind.physics.flip import FlipWind
 from treewind.physics.wind import MeanWind, Profile
@@ -235,6 +235,23 @@ def test_the_sorted_layout_keeps_cell_order_and_its_p2g_is_the_chunked_one():
     for got, want, weight in zip(sorted_faces, grids, weights, strict=True):
         reached = weight > 0
         np.testing.assert_allclose(got[reached], want[reached], rtol=0, atol=1e-12 * U0)
+
+
+def test_the_sorted_layouts_cell_means_of_tke_are_the_serial_kernels_bits():
+    """`cell_mean_tke_sorted` (parallel over the x slabs of the sorted rows) gives the
+    serial `cell_mean_tke`'s cell means bit for bit, on one and two threads: within a
+    cell both add the particles in row order."""
+    from treewind.kernels.threads import forced
+    from treewind.kernels.turbulence import cell_mean_tke
+
+    flip = run(box(tke=default_tke_parameters()), 12)
+    p = flip.params.tke
+    serial = np.empty(flip.shape + (2,))
+    cell_mean_tke(flip.position, flip.tke, flip.origin, flip.h, p.k_floor, p.eps_floor, serial)
+    assert flip._cell_ordered
+    for policy in ("serial", "parallel"):
+        with forced(policy):
+            np.testing.assert_array_equal(flip.cell_tke(), serial)
 
 
 @pytest.mark.parametrize("layout", ["sorted", "chunked"])

@@ -86,6 +86,39 @@ def test_resume_gives_the_uninterrupted_result(reference_run, tmp_path):
             assert np.array_equal(a[key], b[key]), key
 
 
+@pytest.mark.parametrize("interval", [0.0, 1e9])
+def test_checkpoints_follow_their_interval_and_resume_redoes_the_frames_after(
+    interval, reference_run, tmp_path
+):
+    """output.checkpoint_interval: 0 writes the state after every frame, a long one only
+    after the run's last. A run stopped by Ctrl-C after frame 5 keeps frames 1-5; its
+    checkpoint is frame 5's (interval 0) or absent (the state was never written), and
+    --resume then redoes the frames from the last checkpoint: the uninterrupted run's
+    bits either way."""
+    from treewind.io.cache import read_checkpoint
+
+    def config():
+        text = SMALL.format(frames=12, out=tmp_path)
+        return parse_config(
+            text.replace("output: {", f"output: {{checkpoint_interval: {interval}, ")
+        )
+
+    def stop_after_five(frame, last, t):
+        if frame == 5:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        Simulation(config(), tmp_path).run(progress=stop_after_five)
+    assert frames_on_disk(tmp_path) == [1, 2, 3, 4, 5]
+    checkpoint = read_checkpoint(tmp_path)
+    assert (checkpoint[0] if checkpoint else None) == (5 if interval == 0.0 else None)
+    Simulation(config(), tmp_path).run(resume=True)
+    assert read_checkpoint(tmp_path)[0] == 12
+    for a, b in zip(frames_of(reference_run), frames_of(tmp_path), strict=True):
+        for key in FRAME_KEYS:
+            assert np.array_equal(a[key], b[key]), key
+
+
 def test_killed_run_keeps_its_frames_and_resumes(reference_run, tmp_path):
     """SIGKILL mid-run (a crash: no clean-up at all), then --resume."""
     config = tmp_path / "run.yaml"

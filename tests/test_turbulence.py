@@ -66,6 +66,30 @@ def test_homogeneous_shear_matches_the_ode(dt):
     np.testing.assert_allclose(ours, ref, rtol=1e-6)
 
 
+@pytest.mark.parametrize("ratio", [1e-2, 0.3, 0.999, 1.001, 3.0, 1e4])
+def test_one_step_matches_the_ode_on_both_branches(ratio):
+    """A single 0.1 s step from tau = k / eps at `ratio` times the equilibrium
+    A = sqrt(a / b) (tau < A: the tanh branch; tau > A: the coth branch; near 1 both
+    sides of the switch; 1e-2 keeps the production above the step's 1e-6 eps
+    threshold, below which it is dropped) against [3.1-3.3] integrated with solve_ivp
+    at rtol 1e-12.
+    The step is the closed form, written with the addition theorems (no arctanh of a
+    ratio near 1); 1e-8 leaves room for the ODE solver's error only (the previous form
+    through arctanh erred by up to 3e-11 where tau/A is large)."""
+    q, k0 = 0.5, 0.01
+    a, b = C2 - 1.0, (C1 - 1.0) * C_MU * 2.0 * q
+    eps0 = k0 / (ratio * np.sqrt(a / b))
+
+    def rhs(_, y):
+        k, eps = y
+        production = C_MU * k**2 / eps * 2 * q
+        return [production - eps, C1 * production * eps / k - C2 * eps**2 / k]
+
+    ref = solve_ivp(rhs, (0.0, 0.1), [k0, eps0], method="DOP853", rtol=1e-12, atol=0.0).y[:, -1]
+    ours = k_eps_step(k0, eps0, q, 0.1, C_MU, C1, C2, 1e-6)
+    np.testing.assert_allclose(ours, ref, rtol=1e-8)
+
+
 def test_the_step_is_stable_where_eps_over_k_is_large():
     """The stiff corner: eps/k = 1e3 1/s with a 1 s step stays finite and positive and
     equals the closed-form decay."""

@@ -5,8 +5,9 @@ from a validated config; `run()` advances frame by frame, each frame split into
 substeps, each substep the stages of DESIGN §1 in order (`substep`), and after each
 frame hands it to the scheduled callbacks (`treewind.io.writers`: runaway guard, cache
 frame, EXR slices, checkpoint) before starting the next. A crash or Ctrl-C leaves every
-completed frame intact; `run(resume=True)` continues from the checkpoint of the last
-complete frame and gives the same result, bit for bit, as an uninterrupted run.
+completed frame intact; `run(resume=True)` continues from the last checkpoint (written
+every `output.checkpoint_interval` s and after the run's last frame), redoes the frames
+after it, and gives the same result, bit for bit, as an uninterrupted run.
 
 Two winds fill the same `Wind` contract (`treewind.physics.wind`):
 - `wind.model: prescribed`: the event times the profile, one way, with a constant tke;
@@ -248,7 +249,7 @@ class Simulation:
             planes = {name: (p.axis, p.at) for name, p in o.exr.slices.items()}
             schedule = writers.EveryFrames(o.exr.every, last)
             out.append(writers.WindSlices(schedule, planes, d.origin, d.size, d.cell, o.exr.half))
-        out.append(writers.Checkpoint())
+        out.append(writers.Checkpoint(last, o.checkpoint_interval))
         if o.cache.enabled and o.gltf.enabled:
             out.append(writers.AnimatedGltf(o.gltf.per_tree, o.gltf.quantize, o.gltf.max_joints))
         if o.cache.enabled and o.usd.enabled:

@@ -69,3 +69,11 @@ class OutputConfig(StrictModel):
     gltf: GltfOutput = Field(default_factory=GltfOutput)
     exr: ExrOutput = Field(default_factory=ExrOutput)
     usd: UsdOutput = Field(default_factory=UsdOutput)
+    checkpoint_interval: float = Field(
+        30.0,
+        ge=0.0,
+        allow_inf_nan=False,
+        description="Wall-clock seconds between checkpoints (cache/checkpoint.npz, for"
+        " --resume); the run's last frame always gets one, 0 writes one every frame. A"
+        " resumed run redoes the frames since the checkpoint, to the same bits.",
+    )

@@ -4,8 +4,8 @@ Layout under the run directory:
 
     cache/topology.npz     static, written once (see `TOPOLOGY_KEYS`)
     cache/frame.0001.npz   one per frame, frames numbered from 1 (see `FRAME_KEYS`)
-    cache/checkpoint.npz   the full float64 state after the last complete frame, for
-                           `--resume` (replaced atomically after each frame)
+    cache/checkpoint.npz   the full state after a complete frame, for `--resume`
+                           (replaced atomically; `output.checkpoint_interval`)
 
 Every file is written under a temporary name and renamed into place, so a crash leaves
 only complete files. Reading:
@@ -20,6 +20,8 @@ only complete files. Reading:
 import json
 import os
 import re
+import zipfile
+import zlib
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -82,9 +84,31 @@ def write_topology(run_dir: str | os.PathLike, arrays: dict) -> Path:
     if missing:
         raise ValueError(f"topology lacks {sorted(missing)}")
     path = Path(run_dir) / "cache" / "topology.npz"
-    with atomic_path(path) as tmp, open(tmp, "wb") as f:
-        np.savez_compressed(f, **arrays)
+    with atomic_path(path) as tmp:
+        _savez_deflated(tmp, arrays, TOPOLOGY_LEVEL)
     return path
+
+
+#: zlib level of topology.npz's compressible members.
+TOPOLOGY_LEVEL = 1
+
+
+def _savez_deflated(path, arrays: dict, level: int) -> None:
+    """A file np.load reads as np.savez_compressed's (one .npy member per array), with
+    each member deflated at zlib `level` only when a probe of its first 64 kB shrinks
+    by 10% or more, stored otherwise. Most of the 18-tree stand's 43 MB (leaf offsets and
+    rotations, rest poses) are float64 noise to zlib: np.savez_compressed spent 2.8 s on
+    it for a 28.6 MB file, this 0.48 s for 30.1 MB."""
+    with zipfile.ZipFile(path, "w") as archive:
+        for key, value in arrays.items():
+            array = np.asanyarray(value)
+            probe = np.ascontiguousarray(array).view(np.uint8).reshape(-1)[: 1 << 16].tobytes()
+            deflate = probe and len(zlib.compress(probe, level)) <= 0.9 * len(probe)
+            # a member opened by name takes the archive's compression and level
+            archive.compression = zipfile.ZIP_DEFLATED if deflate else zipfile.ZIP_STORED
+            archive.compresslevel = level if deflate else None
+            with archive.open(f"{key}.npy", "w", force_zip64=True) as stream:
+                np.lib.format.write_array(stream, array, allow_pickle=False)
 
 
 def write_frame(run_dir: str | os.PathLike, index: int, arrays: dict) -> Path:

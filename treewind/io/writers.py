@@ -12,6 +12,7 @@ skips a scheduled output).
 branches (the pose), tips, wind (slices) and state (`snapshot()`).
 """
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -102,10 +103,24 @@ class WindSlices(Callback):
 
 class Checkpoint(Callback):
     """cache/checkpoint.npz: the run's whole state after the frame (`SimState`), for a
-    bit-for-bit `--resume`."""
+    bit-for-bit `--resume`; due at the run's frame `last` and after any frame that
+    ends `interval` s (wall clock) or more after the previous checkpoint (or the start).
+
+    Writing the state every frame costs a frame of the 18-tree stand ~50 ms (30 MB of
+    particles); a run resumed from an older checkpoint simply redoes the frames after
+    it, which come out the same bits (the frames already on disk are rewritten equal).
+    """
+
+    def __init__(self, last: int, interval: float):
+        self.last, self.interval = last, interval
+        self._since = time.monotonic()
+
+    def due(self, frame: int) -> bool:
+        return frame == self.last or time.monotonic() - self._since >= self.interval
 
     def write(self, sim, frame: int, loads) -> None:
         cache.write_checkpoint(sim.out_dir, frame, sim.snapshot().checkpoint())
+        self._since = time.monotonic()
 
 
 class AnimatedGltf(Callback):

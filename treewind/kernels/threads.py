@@ -70,6 +70,7 @@ SERIAL_SECONDS_PER_ITEM = {
     "spread_points": 72e-9,
     "cell_strain": 3.5e-9,
     "sample_cells": 19e-9,
+    "cell_mean_tke": 21e-9,
     "strain_particles": 6.8e-6,
     "k_eps": 110e-9,
     "drag": 6.6e-9,

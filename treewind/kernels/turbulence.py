@@ -33,24 +33,23 @@ from numba import njit, prange
 from treewind.kernels.transfer import sample_face, sample_face_pair
 
 
-@njit(cache=True, inline="always")
-def _log_cosh(x):
-    x = abs(x)
-    return x + np.log1p(np.exp(-2.0 * x)) - np.log(2.0)
-
-
-@njit(cache=True, inline="always")
-def _log_sinh(x):
-    """ln sinh x for x > 0."""
-    if x < 1e-8:
-        return np.log(x)
-    return x + np.log1p(-np.exp(-2.0 * x)) - np.log(2.0)
-
-
 @njit(cache=True)
 def k_eps_step(k, eps, q, dt, c_mu, c1, c2, production_threshold):
     """One particle's (k, eps) after dt seconds at strain rate q = Q (1/s^2), before
-    floors. Decay [3.6-3.8] where production is below `production_threshold` x eps."""
+    floors. Decay [3.6-3.8] where production is below `production_threshold` x eps.
+
+    With production, tau = A tanh(c t + phi) (tau < A, tanh phi = r = tau / A) or
+    A coth(c t + phi) (tau > A, tanh phi = s = A / tau). The addition theorems with
+    T = tanh(c dt) and L = ln cosh(c dt) give the step without phi:
+
+        tau < A:  tau1 = A (r + T) / (1 + r T),
+                  ln cosh(c dt + phi) - ln cosh phi = L + ln(1 + r T),
+                  ln sinh(c dt + phi) - ln sinh phi = L + ln(1 + T / r);
+        tau > A:  tau1 = A (1 + s T) / (s + T), the cosh and sinh terms swapped;
+
+    and ln(k1 / k) = [ln cosh]/(C_eps1 - 1) - [ln sinh]/a (tau < A), or
+    [ln sinh]/(C_eps1 - 1) - [ln cosh]/a (tau > A): two exp and three log1p a step.
+    """
     a = c2 - 1.0
     tau = k / eps
     production = 2.0 * c_mu * q * k * tau  # P = nu_t 2 Q, nu_t = C_mu k tau
@@ -65,20 +64,21 @@ def k_eps_step(k, eps, q, dt, c_mu, c1, c2, production_threshold):
     if abs(ratio - 1.0) < 1e-12:
         k1 = k * np.exp((2.0 * c_mu * q * big - 1.0 / big) * dt)
         return k1, k1 / big
+    x = c * dt
+    decay = np.exp(-2.0 * x)
+    t = (1.0 - decay) / (1.0 + decay)  # tanh(c dt)
+    log_cosh = x + np.log1p(decay) - np.log(2.0)  # ln cosh(c dt)
     if ratio < 1.0:
-        phi = np.arctanh(ratio)
-        x1 = c * dt + phi
-        tau1 = big * np.tanh(x1)
-        log_growth = (_log_cosh(x1) - _log_cosh(phi)) / (c1 - 1.0) - (
-            _log_sinh(x1) - _log_sinh(phi)
-        ) / a
+        tau1 = big * (ratio + t) / (1.0 + ratio * t)
+        cosh_part = log_cosh + np.log1p(ratio * t)
+        sinh_part = log_cosh + np.log1p(t / ratio)
+        log_growth = cosh_part / (c1 - 1.0) - sinh_part / a
     else:
-        phi = np.arctanh(1.0 / ratio)
-        x1 = c * dt + phi
-        tau1 = big / np.tanh(x1)
-        log_growth = (_log_sinh(x1) - _log_sinh(phi)) / (c1 - 1.0) - (
-            _log_cosh(x1) - _log_cosh(phi)
-        ) / a
+        s = 1.0 / ratio
+        tau1 = big * (1.0 + s * t) / (s + t)
+        sinh_part = log_cosh + np.log1p(t / s)
+        cosh_part = log_cosh + np.log1p(s * t)
+        log_growth = sinh_part / (c1 - 1.0) - cosh_part / a
     k1 = k * np.exp(log_growth)
     return k1, k1 / tau1
 
@@ -368,3 +368,32 @@ def cell_mean_tke(position, tke, origin, h, k_floor, eps_floor, out):
                 else:
                     out[i, j, k, 0] = k_floor
                     out[i, j, k, 1] = eps_floor
+
+
+@njit(cache=True, parallel=True)
+def cell_mean_tke_sorted(position, tke, slab_start, origin, h, k_floor, eps_floor, out):
+    """`cell_mean_tke` of particles in the sorted layout, in parallel over the x slabs:
+    the rows slab_start[i]:slab_start[i + 1] are the particles with cell index i along
+    x (the same floor of the unmodified x both kernels take), so each slab fills only
+    out[i] and sums its cells in row order: the serial kernel's bits at any thread
+    count. out (nx, ny, nz, 2)."""
+    nx, ny, nz = out.shape[0], out.shape[1], out.shape[2]
+    for i in prange(nx):
+        count = np.zeros((ny, nz))
+        plane = out[i]
+        plane[:] = 0.0
+        for p in range(slab_start[i], slab_start[i + 1]):
+            j = min(max(int(np.floor((position[p, 1] - origin[1]) / h)), 0), ny - 1)
+            k = min(max(int(np.floor((position[p, 2] - origin[2]) / h)), 0), nz - 1)
+            plane[j, k, 0] += tke[p, 0]
+            plane[j, k, 1] += tke[p, 1]
+            count[j, k] += 1.0
+        for j in range(ny):
+            for k in range(nz):
+                c = count[j, k]
+                if c > 0.0:
+                    plane[j, k, 0] /= c
+                    plane[j, k, 1] /= c
+                else:
+                    plane[j, k, 0] = k_floor
+                    plane[j, k, 1] = eps_floor

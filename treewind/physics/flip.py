@@ -42,7 +42,12 @@ from treewind.kernels.transfer import (
     sample_velocity,
     sort_into_cells,
 )
-from treewind.kernels.turbulence import cell_mean_tke, sample_cell_pairs, sample_cells
+from treewind.kernels.turbulence import (
+    cell_mean_tke,
+    cell_mean_tke_sorted,
+    sample_cell_pairs,
+    sample_cells,
+)
 from treewind.physics.closure import ClosureParameters, SubgridClosure
 from treewind.physics.exchange import DragPoints, GridExchange, sheltered_faces
 from treewind.physics.grid_forces import ground_drag, restore
@@ -150,6 +155,7 @@ class FlipWind(Wind):
         self.u = np.zeros((nx + 1, ny, nz))
         self.v = np.zeros((nx, ny + 1, nz))
         self.w = np.zeros((nx, ny, nz + 1))
+        self._cell_ordered = False  # the sorted layout's rows are in cell order (after a sort)
         if self.sorted:
             # P2G's weighted sums and weights, (*face grid, 2) each; slab_start (nx + 1,):
             # the first particle row of each x slab of cells in the stored order
@@ -227,6 +233,7 @@ class FlipWind(Wind):
     def _append(self, position: np.ndarray, velocity: np.ndarray, tke=None) -> None:
         """New particles (APIC ones start without a velocity gradient; tke (m, 2), or
         the floors when not given)."""
+        self._cell_ordered = False
         fields = {"position": position, "velocity": velocity}
         if self.apic:
             fields["affine"] = np.zeros((len(position), 3, 3))
@@ -244,7 +251,14 @@ class FlipWind(Wind):
         if p is None:
             raise ValueError("this wind carries no tke (turbulence off)")
         out = np.empty(self.shape + (2,))
-        cell_mean_tke(self.position, self.tke, self.origin, self.h, p.k_floor, p.eps_floor, out)
+        if self.sorted and self._cell_ordered:
+            with threads_for("cell_mean_tke", self.particle_count):
+                cell_mean_tke_sorted(
+                    self.position, self.tke, self.slab_start, self.origin, self.h,
+                    p.k_floor, p.eps_floor, out,
+                )  # fmt: skip
+        else:
+            cell_mean_tke(self.position, self.tke, self.origin, self.h, p.k_floor, p.eps_floor, out)
         return out
 
     def state(self) -> FlipState:
@@ -357,6 +371,7 @@ class FlipWind(Wind):
         with threads_for("gather_rows", kept):
             self.particles.reorder(order[:kept])
         self.slab_start[:] = cell_start[:: ny * nz]
+        self._cell_ordered = True
 
     def _keep_particles(self, t: float) -> None:
         """Delete particles past the outflow; wrap or clamp y; clamp z; keep the count
@@ -623,6 +638,7 @@ class FlipWind(Wind):
         self.project()
         clock.lap("projection")
         # --- grid to particles (FLIP/PIC blend or APIC), then advection (RK2) ---
+        self._cell_ordered = False  # until the reseeding sorts them again
         with threads_for("g2p", self.particle_count):
             self._grid_to_particles_and_advect(saved, dt)
         clock.lap("g2p+advection")
