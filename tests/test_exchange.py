@@ -237,3 +237,30 @@ def test_drag_points_split_segments_by_the_cell():
     np.testing.assert_allclose(at[points.owner == 3, 0], [0.2, 0.6, 1.0, 1.4])
     np.testing.assert_allclose(at[points.owner == 0], [[0.05, 0.0, 0.0]])
     np.testing.assert_allclose(points.segment_mean(at)[1], base[1] + 0.25 * axis[1])
+
+
+def test_drag_point_kernels_give_the_numpy_expressions_bits():
+    """The drag points' numba bookkeeping (issue 20) against the numpy it replaced, bit
+    for bit: positions base + axis along, per-point shares, the share-weighted means
+    (np.add.reduceat's order: the first point plus the pairwise sum of the rest) on
+    segments of 1 to 300 points, and |row|."""
+    from types import SimpleNamespace
+
+    from treewind.physics.exchange import norms
+
+    rng = np.random.default_rng(4)
+    length = np.concatenate([rng.uniform(0.0, 3.0, 400), [7.9, 12.1, 150.0]])
+    points = DragPoints(length, 0.5)
+    assert points.count.max() == 300
+    m, count = len(length), points.count
+    base, axis = rng.normal(size=(m, 3)), rng.normal(size=(m, 3))
+    at = points.positions(SimpleNamespace(base=base, axis=axis))
+    along = points._along[:, None]
+    np.testing.assert_array_equal(at, np.repeat(base, count, 0) + np.repeat(axis, count, 0) * along)
+    values = rng.normal(size=(m, 3))
+    share = points.share[:, None]
+    np.testing.assert_array_equal(points.per_point(values), np.repeat(values, count, 0) * share)
+    per_point = rng.normal(size=(len(points), 3)) * 10.0 ** rng.uniform(-3, 3, (len(points), 1))
+    want = np.add.reduceat(per_point * share, points.first, axis=0)
+    np.testing.assert_array_equal(points.segment_mean(per_point), want)
+    np.testing.assert_array_equal(norms(per_point), np.linalg.norm(per_point, axis=1))

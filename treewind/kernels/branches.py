@@ -585,7 +585,8 @@ def point_velocities(parent, base, rotation, joint_velocity, points, out):
     omega = np.zeros((m, 3))
     v_joint = np.zeros((m, 3))
     for i in range(m):
-        w = kq.rotate(rotation[i], joint_velocity[i])
+        q, jv = rotation[i], joint_velocity[i]
+        w = kq.rotate_parts(q[0], q[1], q[2], q[3], jv[0], jv[1], jv[2])
         p = parent[i]
         if p >= 0:
             for c in range(3):
@@ -603,3 +604,12 @@ def point_velocities(parent, base, rotation, joint_velocity, points, out):
         out[i, 0] = v_joint[i, 0] + cx
         out[i, 1] = v_joint[i, 1] + cy
         out[i, 2] = v_joint[i, 2] + cz
+
+
+@njit(cache=True)
+def segment_axes(rotation, out):
+    """The world direction of each segment, out (m, 3): its local z (0, 0, 1) turned by
+    rotation (m, 4) (`quaternion.rotate`'s arithmetic, so its bits)."""
+    for i in range(rotation.shape[0]):
+        q = rotation[i]
+        out[i, 0], out[i, 1], out[i, 2] = kq.rotate_parts(q[0], q[1], q[2], q[3], 0.0, 0.0, 1.0)

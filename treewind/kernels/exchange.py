@@ -35,7 +35,7 @@ def _axis(g, offset, samples, periodic, first_fixed, last_fixed):
         x -= samples * np.floor(x / samples)
         i = int(np.floor(x))
         f = x - i
-        return i, (i + 1) % samples, 1.0 - f, f
+        return i, i + 1 if i + 1 < samples else 0, 1.0 - f, f  # (i + 1) % samples
     i = int(np.floor(x))
     if i < 0:
         i, f = 0, 0.0
@@ -51,7 +51,7 @@ def _axis(g, offset, samples, periodic, first_fixed, last_fixed):
     return i, i + 1, w0, w1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def face_stencil(component, shape, gx, gy, gz, y_periodic):
     """The stencil of a point (cell units gx, gy, gz) on face grid `component` (0: u,
     1: v, 2: w) of a box of `shape` (nx, ny, nz) cells: (i0, i1, j0, j1, k0, k1) and the
@@ -82,11 +82,9 @@ def face_stencil(component, shape, gx, gy, gz, y_periodic):
     return i0, i1, j0, j1, k0, k1, wx0, wx1, wy0, wy1, wz0, wz1
 
 
-@njit(cache=True)
-def _sample_one(grid, component, shape, gx, gy, gz, y_periodic):
-    i0, i1, j0, j1, k0, k1, wx0, wx1, wy0, wy1, wz0, wz1 = face_stencil(
-        component, shape, gx, gy, gz, y_periodic
-    )
+@njit(cache=True, inline="always")
+def _trilinear(grid, i0, i1, j0, j1, k0, k1, wx0, wx1, wy0, wy1, wz0, wz1):
+    """The grid at a located stencil: sum of the eight faces' wx wy wz g."""
     return (
         wz0 * (wy0 * (wx0 * grid[i0, j0, k0] + wx1 * grid[i1, j0, k0])
                + wy1 * (wx0 * grid[i0, j1, k0] + wx1 * grid[i1, j1, k0]))
@@ -98,18 +96,35 @@ def _sample_one(grid, component, shape, gx, gy, gz, y_periodic):
 @njit(cache=True, parallel=True)
 def sample_points(u, v, w, points, origin, h, y_periodic, out):
     """The face grids at points (P, 3) m by the exchange stencil: out (P, 3), in the
-    grids' unit (m/s for the velocity). Each point's result is its own."""
-    shape = (w.shape[0], w.shape[1], w.shape[2] - 1)
+    grids' unit (m/s for the velocity). Each point's result is its own.
+
+    `face_stencil`'s nine axis stencils are six distinct ones (along each axis, the
+    faces of that axis' grid and the cell centres the other two grids sit at), located
+    once: the same weights, 3x faster."""
+    nx, ny, nz = w.shape[0], w.shape[1], w.shape[2] - 1
     for p in prange(points.shape[0]):
         gx = (points[p, 0] - origin[0]) / h
         gy = (points[p, 1] - origin[1]) / h
         gz = (points[p, 2] - origin[2]) / h
-        out[p, 0] = _sample_one(u, 0, shape, gx, gy, gz, y_periodic)
-        out[p, 1] = _sample_one(v, 1, shape, gx, gy, gz, y_periodic)
-        out[p, 2] = _sample_one(w, 2, shape, gx, gy, gz, y_periodic)
+        # x: u's faces (the inflow face fixed); v and w at the cell centres
+        xf0, xf1, xfw0, xfw1 = _axis(gx, 0.0, nx + 1, False, True, False)
+        xc0, xc1, xcw0, xcw1 = _axis(gx, 0.5, nx, False, False, False)
+        # y: v's faces (the slip walls fixed); u and w at the cell centres
+        if y_periodic:
+            yf0, yf1, yfw0, yfw1 = _axis(gy, 0.0, ny, True, False, False)
+            yc0, yc1, ycw0, ycw1 = _axis(gy, 0.5, ny, True, False, False)
+        else:
+            yf0, yf1, yfw0, yfw1 = _axis(gy, 0.0, ny + 1, False, True, True)
+            yc0, yc1, ycw0, ycw1 = _axis(gy, 0.5, ny, False, False, False)
+        # z: w's faces (ground and sky fixed); u and v at the cell centres
+        zf0, zf1, zfw0, zfw1 = _axis(gz, 0.0, nz + 1, False, True, True)
+        zc0, zc1, zcw0, zcw1 = _axis(gz, 0.5, nz, False, False, False)
+        out[p, 0] = _trilinear(u, xf0, xf1, yc0, yc1, zc0, zc1, xfw0, xfw1, ycw0, ycw1, zcw0, zcw1)
+        out[p, 1] = _trilinear(v, xc0, xc1, yf0, yf1, zc0, zc1, xcw0, xcw1, yfw0, yfw1, zcw0, zcw1)
+        out[p, 2] = _trilinear(w, xc0, xc1, yc0, yc1, zf0, zf1, xcw0, xcw1, ycw0, ycw1, zfw0, zfw1)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _splat(grid, i0, i1, j0, j1, k0, k1, wx0, wx1, wy0, wy1, wz0, wz1, value):
     grid[i0, j0, k0] += wx0 * wy0 * wz0 * value
     grid[i1, j0, k0] += wx1 * wy0 * wz0 * value
@@ -147,3 +162,81 @@ def spread_points(points, values, origin, h, y_periodic, gu, gv, gw, second, su,
             _splat(grid, i0, i1, j0, j1, k0, k1, wx0, wx1, wy0, wy1, wz0, wz1, value)
             if with_second:
                 _splat(other, i0, i1, j0, j1, k0, k1, wx0, wx1, wy0, wy1, wz0, wz1, extra)
+
+
+# --- the drag points' bookkeeping (`physics.exchange.DragPoints`) ---------------------
+# Segment s owns points first[s] .. first[s] + count[s] - 1; share (P,) is each point's
+# part of its segment's drag (1 / count). Serial loops: ~1 ns a point, below a parallel
+# region's worth (`kernels.threads`).
+
+
+@njit(cache=True)
+def points_on_segments(base, axis, first, count, along, out):
+    """The drag points of segments at base (m, 3) m along unit axis (m, 3): out (P, 3) m,
+    point p at base + axis along[p] (along (P,) m from its segment's base)."""
+    for s in range(first.shape[0]):
+        for p in range(first[s], first[s] + count[s]):
+            for c in range(3):
+                out[p, c] = base[s, c] + axis[s, c] * along[p]
+
+
+@njit(cache=True)
+def shares_of_segments(per_segment, first, count, share, out):
+    """Each point's share of a per-segment quantity (m, q): out (P, q) = value share."""
+    for s in range(first.shape[0]):
+        for p in range(first[s], first[s] + count[s]):
+            for c in range(per_segment.shape[1]):
+                out[p, c] = per_segment[s, c] * share[p]
+
+
+@njit(cache=True)
+def _pairwise_sum(per_point, share, c, start, n):
+    """sum of per_point[p, c] share[p] over p in start .. start + n - 1 in numpy's
+    pairwise order (its `pairwise_sum`: sequential below 8 terms, eight running sums to
+    128, halves above)."""
+    if n < 8:
+        total = -0.0
+        for p in range(start, start + n):
+            total += per_point[p, c] * share[p]
+        return total
+    if n <= 128:
+        r = np.empty(8)
+        for j in range(8):
+            r[j] = per_point[start + j, c] * share[start + j]
+        i = 8
+        while i < n - n % 8:
+            for j in range(8):
+                r[j] += per_point[start + i + j, c] * share[start + i + j]
+            i += 8
+        total = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+        for p in range(start + i, start + n):
+            total += per_point[p, c] * share[p]
+        return total
+    half = n // 2
+    half -= half % 8
+    return _pairwise_sum(per_point, share, c, start, half) + _pairwise_sum(
+        per_point, share, c, start + half, n - half
+    )
+
+
+@njit(cache=True)
+def share_weighted_means(per_point, first, count, share, out):
+    """The share-weighted sum over each segment's points of per_point (P, q): out (m, q),
+    the bits of np.add.reduceat(per_point * share[:, None], first, axis=0) (the first
+    point, plus the pairwise sum of the others)."""
+    for s in range(first.shape[0]):
+        p0 = first[s]
+        for c in range(per_point.shape[1]):
+            total = per_point[p0, c] * share[p0]
+            if count[s] > 1:
+                total += _pairwise_sum(per_point, share, c, p0 + 1, count[s] - 1)
+            out[s, c] = total
+
+
+@njit(cache=True)
+def row_norms(rows, out):
+    """|row| of each row of rows (n, 3): out (n,)."""
+    for r in range(rows.shape[0]):
+        out[r] = np.sqrt(
+            rows[r, 0] * rows[r, 0] + rows[r, 1] * rows[r, 1] + rows[r, 2] * rows[r, 2]
+        )

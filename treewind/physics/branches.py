@@ -29,6 +29,7 @@ from treewind.kernels.branches import (
     point_velocities,
     posed_frames,
     scratch_arrays,
+    segment_axes,
 )
 from treewind.kernels.kinematics import accumulate_from_root, accumulate_subtree
 from treewind.kernels.threads import threads_for
@@ -378,7 +379,9 @@ class BranchDynamics:
 
     def axis(self) -> np.ndarray:
         """(m, 3) unit direction of each segment in the world."""
-        return quat.rotate(self.rotation, np.broadcast_to([0.0, 0.0, 1.0], self.base.shape))
+        out = np.empty_like(self.base)
+        segment_axes(self.rotation, out)
+        return out
 
     def tip(self) -> np.ndarray:
         """(m, 3) m, world tip of each segment."""

@@ -44,7 +44,14 @@ the particle count (0.75x at 6 per cell, 1.55x at 12).
 
 import numpy as np
 
-from treewind.kernels.exchange import sample_points, spread_points
+from treewind.kernels.exchange import (
+    points_on_segments,
+    row_norms,
+    sample_points,
+    share_weighted_means,
+    shares_of_segments,
+    spread_points,
+)
 from treewind.kernels.threads import threads_for
 from treewind.units import AIR_DENSITY
 
@@ -75,17 +82,38 @@ class DragPoints:
 
     def positions(self, segments) -> np.ndarray:
         """(P, 3) m: the points for the segments' pose (`Segments`: bases, axes)."""
-        c = self.count
-        base = np.repeat(segments.base, c, axis=0)
-        return base + np.repeat(segments.axis, c, axis=0) * self._along[:, None]
+        out = np.empty((len(self.owner), 3))
+        points_on_segments(
+            _floats(segments.base), _floats(segments.axis), self.first, self.count,
+            self._along, out,
+        )  # fmt: skip
+        return out
 
     def per_point(self, per_segment: np.ndarray) -> np.ndarray:
         """(P, q): each point's share of a per-segment quantity (m, q) (a force, a rate)."""
-        return np.repeat(per_segment, self.count, axis=0) * self.share[:, None]
+        per_segment = _floats(per_segment)
+        out = np.empty((len(self.owner), per_segment.shape[1]))
+        shares_of_segments(per_segment, self.first, self.count, self.share, out)
+        return out
 
     def segment_mean(self, per_point: np.ndarray) -> np.ndarray:
         """(m, q): the share-weighted mean over each segment's points of (P, q)."""
-        return np.add.reduceat(per_point * self.share[:, None], self.first, axis=0)
+        per_point = _floats(per_point)
+        out = np.empty((self.segment_count, per_point.shape[1]))
+        share_weighted_means(per_point, self.first, self.count, self.share, out)
+        return out
+
+
+def _floats(a: np.ndarray) -> np.ndarray:
+    """a as a C-ordered float64 array (the kernels' layout), without a copy if it is."""
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def norms(rows: np.ndarray) -> np.ndarray:
+    """(n,): |row| of rows (n, 3) (np.linalg.norm's bits, without its temporaries)."""
+    out = np.empty(len(rows))
+    row_norms(_floats(rows), out)
+    return out
 
 
 class PorousDrag:

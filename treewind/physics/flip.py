@@ -49,7 +49,7 @@ from treewind.kernels.turbulence import (
     sample_cells,
 )
 from treewind.physics.closure import ClosureParameters, SubgridClosure
-from treewind.physics.exchange import DragPoints, GridExchange, sheltered_faces
+from treewind.physics.exchange import DragPoints, GridExchange, norms, sheltered_faces
 from treewind.physics.grid_forces import ground_drag, restore
 from treewind.physics.particles import ParticleStore, neighbour_means, thin_crowded
 from treewind.physics.pressure import Projection
@@ -539,8 +539,8 @@ class FlipWind(Wind):
         self.momentum_lost += before - ex.momentum(self.u, self.v, self.w)
         if self.closure is not None and self.has_budget:
             # for the canopy sources: each point's drag and its air's speed
-            self._canopy_force = np.linalg.norm(per_point, axis=1)
-            self._canopy_speed = np.linalg.norm(self._point_wind, axis=1)
+            self._canopy_force = norms(per_point)
+            self._canopy_speed = norms(self._point_wind)
             self.canopy_points = at
 
     def slice(self, points: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray, str]:
