@@ -152,7 +152,10 @@ def test_killed_run_keeps_its_frames_and_resumes(reference_run, tmp_path):
     assert not [p for p in (out / "cache").iterdir() if ".partial" in p.name]
 
 
-def test_nan_guard_names_frame_stage_and_segment(tmp_path, monkeypatch):
+@pytest.mark.parametrize("poison", ["nan", "runaway"])
+def test_nan_guard_names_frame_stage_and_segment(poison, tmp_path, monkeypatch):
+    """A NaN joint rate, or a joint turned 170 degrees (past RUNAWAY_ANGLE, 162), in
+    frame 3 stops the run there, naming the segment and what is wrong with it."""
     sim = Simulation(small_config(tmp_path), tmp_path)
     original = sim.branches.step
     calls = {"n": 0}
@@ -161,11 +164,17 @@ def test_nan_guard_names_frame_stage_and_segment(tmp_path, monkeypatch):
         applied = original(force, point, dt, jacobian)
         calls["n"] += 1
         if calls["n"] == 3 * sim.steps.substeps:  # during frame 3
-            sim.branches.joint_velocity[7, 1] = np.nan
+            if poison == "nan":
+                sim.branches.joint_velocity[7, 1] = np.nan
+            else:
+                half = np.radians(85.0)
+                sim.branches.joint_rotation[7] = [np.cos(half), np.sin(half), 0.0, 0.0]
         return applied
 
     monkeypatch.setattr(sim.branches, "step", poisoned)
-    with pytest.raises(SimulationError, match=r"frame 3, stage 'branch dynamics': segment 7"):
+    what = "is not a finite number" if poison == "nan" else "turned 170 degrees from rest"
+    pattern = rf"frame 3, stage 'branch dynamics': segment 7 \(tree 0\) {what}"
+    with pytest.raises(SimulationError, match=pattern):
         sim.run()
     assert frames_on_disk(tmp_path) == [1, 2]
     assert open_run(tmp_path).info["status"] == "failed"

@@ -5,6 +5,7 @@ Oceananigans, `nan_checker.jl`]."""
 import numpy as np
 
 from treewind.io.writers import Callback
+from treewind.kernels.branches import first_runaway_joint
 
 #: A joint turned further than this from rest (rad) is a runaway: near pi the spring's
 #: rotation vector (log of the joint quaternion) wraps around and the model stops
@@ -22,19 +23,20 @@ class RunawayGuard(Callback):
 
     def write(self, sim, frame: int, loads) -> None:
         b = sim.branches
-        finite = np.isfinite(b.joint_rotation).all(axis=1) & np.isfinite(b.joint_velocity).all(1)
-        angle = 2.0 * np.arctan2(
-            np.linalg.norm(b.joint_rotation[:, 1:], axis=1), np.abs(b.joint_rotation[:, 0])
-        )
-        bad = ~finite | (angle > RUNAWAY_ANGLE)
-        if not bad.any():
+        seg = first_runaway_joint(
+            np.ascontiguousarray(b.joint_rotation), np.ascontiguousarray(b.joint_velocity),
+            RUNAWAY_ANGLE,
+        )  # fmt: skip
+        if seg < 0:
             return
-        seg = int(np.flatnonzero(bad)[0])
         tree = int(np.searchsorted(sim.forest.tree_first, seg, side="right") - 1)
+        q = b.joint_rotation[seg]
+        finite = np.isfinite(q).all() and np.isfinite(b.joint_velocity[seg]).all()
+        angle = 2.0 * np.arctan2(np.linalg.norm(q[1:]), abs(q[0])) if finite else 0.0
         what = (
             "is not a finite number"
-            if not finite[seg]
-            else (f"turned {np.degrees(angle[seg]):.0f} degrees from rest")
+            if not finite
+            else (f"turned {np.degrees(angle):.0f} degrees from rest")
         )
         raise SimulationError(
             f"frame {frame}, stage 'branch dynamics': segment {seg} (tree {tree}) {what};"

@@ -613,3 +613,21 @@ def segment_axes(rotation, out):
     for i in range(rotation.shape[0]):
         q = rotation[i]
         out[i, 0], out[i, 1], out[i, 2] = kq.rotate_parts(q[0], q[1], q[2], q[3], 0.0, 0.0, 1.0)
+
+
+@njit(cache=True)
+def first_runaway_joint(joint_rotation, joint_velocity, max_angle):
+    """The first segment whose joint rotation (m, 4) or rate (m, 3) is not finite or has
+    turned more than max_angle (rad) from rest, 2 atan2(|q_v|, |q_w|); -1 if none."""
+    for i in range(joint_rotation.shape[0]):
+        q, w = joint_rotation[i], joint_velocity[i]
+        for c in range(4):
+            if not np.isfinite(q[c]):
+                return i
+        for c in range(3):
+            if not np.isfinite(w[c]):
+                return i
+        angle = 2.0 * np.arctan2(np.sqrt(q[1] * q[1] + q[2] * q[2] + q[3] * q[3]), abs(q[0]))
+        if angle > max_angle:
+            return i
+    return -1

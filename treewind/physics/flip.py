@@ -422,26 +422,20 @@ class FlipWind(Wind):
             flat = count_cells(cell_of, chunk_counts)
         target = p.particles_per_cell
         crowded = np.flatnonzero(flat > THIN_ABOVE * target)
-        kept_rows = None
         if crowded.size:
             kept_rows = np.flatnonzero(cell_of >= 0)
             keep = thin_crowded(cell_of[kept_rows], crowded, cells, target, self.rng)
             cell_of[kept_rows[~keep]] = -1
-            kept_rows = kept_rows[keep]
-        kept_tke = None
-        if p.tke is not None:
-            if kept_rows is None:
-                kept_rows = np.flatnonzero(cell_of >= 0)
-            kept_tke = self.tke[kept_rows]
-        kept_cells = cell_of[kept_rows] if kept_rows is not None else cell_of
-        new_cells = self._reseed(flat, kept_cells, kept_tke, t)
+        # the neighbour means of the reseeding skip the rows marked -1
+        new_cells = self._reseed(flat, cell_of, self.tke if p.tke is not None else None, t)
         # the kept rows and the new ones (appended after row n), in cell order
         self._reorder(np.concatenate([cell_of, new_cells.astype(np.int32)]))
 
     def _reseed(self, flat, cell_of, kept_tke, t: float) -> np.ndarray:
         """Append particles to the cells below the band (flat (cells,): their counts),
-        with the grid velocity and, with tke, the kept particles' (cell_of, kept_tke)
-        neighbour means; returns the new particles' cells."""
+        with the grid velocity and, with tke, the neighbour means of the particles'
+        kept_tke (n, 2) in their cells cell_of (n,) (< 0: not kept); returns the new
+        particles' cells."""
         p, h = self.params, self.h
         nx, ny, nz = self.shape
         target = p.particles_per_cell

@@ -120,26 +120,35 @@ class ParticleStore:
 # --- per-cell statistics and the particle count per cell --------------------------------
 
 
+@njit(cache=True)
+def _cell_sums(values, cell_of, sums, counts):
+    """sums (cells, q) += values (n, q) and counts (cells,) += 1 per row's flat cell
+    cell_of (n,); rows with cell_of < 0 skipped. In row order: np.bincount's bits."""
+    for r in range(values.shape[0]):
+        c = cell_of[r]
+        if c < 0:
+            continue
+        for q in range(values.shape[1]):
+            sums[c, q] += values[r, q]
+        counts[c] += 1.0
+
+
 def cell_means(values: np.ndarray, cell_of: np.ndarray, shape: tuple) -> tuple:
     """Per-cell sums and counts of per-particle values (n, q), cell_of (n,) the
-    particles' flat cells: ((nx, ny, nz, q), (nx, ny, nz))."""
+    particles' flat cells (< 0: a row left out): ((nx, ny, nz, q), (nx, ny, nz))."""
     nx, ny, nz = shape
-    ncell = nx * ny * nz
-    counts = np.bincount(cell_of, minlength=ncell).astype(np.float64)
-    sums = np.stack(
-        [
-            np.bincount(cell_of, weights=values[:, c], minlength=ncell)
-            for c in range(values.shape[1])
-        ],
-        axis=-1,
-    )
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    sums = np.zeros((nx * ny * nz, values.shape[1]))
+    counts = np.zeros(nx * ny * nz)
+    _cell_sums(values, np.ascontiguousarray(cell_of), sums, counts)
     return sums.reshape(nx, ny, nz, -1), counts.reshape(nx, ny, nz)
 
 
 def neighbour_means(values, cell_of, cells, shape, y_periodic: bool, floors) -> np.ndarray:
     """(len(cells), q): for particles new in `cells` (flat indices), the mean of values
     (n, q) over the particles in the 3 x 3 x 3 cells around each, or floors (q,) where
-    there are none (wrapping in y when periodic)."""
+    there are none (wrapping in y when periodic). cell_of (n,): the particles' flat
+    cells, < 0 for rows that do not count (leaving, thinned)."""
     from scipy.ndimage import uniform_filter
 
     sums, counts = cell_means(values, cell_of, shape)
