@@ -202,3 +202,25 @@ def test_without_the_animation_the_nodes_hold_the_rest_pose(animated):
     want = z_up_to_y_up(tube_mesh(model, _rest(model), sides=6)[0].astype(np.float64))
     mesh_node = next(i for i, n in enumerate(gltf.nodes) if n.skin == 0)
     np.testing.assert_allclose(_skin_positions(gltf, 0, mesh_node, None), want, atol=1e-4)
+
+
+def test_rotation_keys_keep_one_hemisphere_in_gltf_order():
+    """`gltf_rotation_keys` (issue 20) against the numpy it replaced: each key flipped
+    onto the hemisphere of the one before it, then (x, y, z, w) with (x, y, z) ->
+    (x, z, -y), joint-major; bit for bit, on keys whose signs alternate at random."""
+    from treewind.kernels.kinematics import gltf_rotation_keys
+
+    rng = np.random.default_rng(7)
+    frames, joints = 30, 50
+    local = rng.normal(size=(frames, joints, 4))
+    local /= np.linalg.norm(local, axis=2, keepdims=True)
+    local *= rng.choice([-1.0, 1.0], size=(frames, joints, 1))
+    want = local.copy()
+    for n in range(1, frames):
+        flip = np.sum(want[n] * want[n - 1], axis=1) < 0.0
+        want[n, flip] *= -1.0
+    want = np.concatenate([z_up_to_y_up(want[..., 1:]), want[..., :1]], axis=2)
+    got = np.empty((joints, frames, 4))
+    gltf_rotation_keys(local, got)
+    np.testing.assert_array_equal(got, want.transpose(1, 0, 2))
+    assert (np.sum(got[:, 1:] * got[:, :-1], axis=2) >= 0.0).all()

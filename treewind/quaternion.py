@@ -7,22 +7,29 @@ first, then by a.
 
 import numpy as np
 
+from treewind.kernels.quaternion import multiply_rows, rotate_rows
+
 IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 
 
+def _rows(a: np.ndarray, b: np.ndarray) -> tuple:
+    """a (..., p) and b (..., q) as float64 rows (n, p), (n, q) over their broadcast
+    leading shape, and that shape."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    lead = np.broadcast_shapes(a.shape[:-1], b.shape[:-1])
+    rows_a = np.ascontiguousarray(np.broadcast_to(a, lead + a.shape[-1:])).reshape(-1, a.shape[-1])
+    rows_b = np.ascontiguousarray(np.broadcast_to(b, lead + b.shape[-1:])).reshape(-1, b.shape[-1])
+    return rows_a, rows_b, lead
+
+
 def multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product a * b: (..., 4) float64."""
-    aw, ax, ay, az = np.moveaxis(np.asarray(a, dtype=np.float64), -1, 0)
-    bw, bx, by, bz = np.moveaxis(np.asarray(b, dtype=np.float64), -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
+    """Hamilton product a * b: (..., 4) float64 (a numba loop over the rows: the
+    arithmetic of `kernels.quaternion.multiply_parts`)."""
+    rows_a, rows_b, lead = _rows(a, b)
+    out = np.empty((len(rows_a), 4))
+    multiply_rows(rows_a, rows_b, out)
+    return out.reshape(lead + (4,))
 
 
 def conjugate(q: np.ndarray) -> np.ndarray:
@@ -33,12 +40,10 @@ def conjugate(q: np.ndarray) -> np.ndarray:
 
 def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rotate vectors v (..., 3) by unit quaternions q (..., 4)."""
-    q = np.asarray(q, dtype=np.float64)
-    v = np.asarray(v, dtype=np.float64)
-    w = q[..., :1]
-    u = q[..., 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    rows_q, rows_v, lead = _rows(q, v)
+    out = np.empty((len(rows_q), 3))
+    rotate_rows(rows_q, rows_v, out)  # v + w t + q_v x t, t = 2 q_v x v
+    return out.reshape(lead + (3,))
 
 
 def from_axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:

@@ -36,7 +36,7 @@ from treewind import quaternion as quat
 from treewind.io.cache import Run
 from treewind.io.gltf_static import LEAF_COLOR, WOOD_COLOR, GlbBuilder
 from treewind.io.tree_mesh import leaf_mesh, tube_mesh, z_up_to_y_up
-from treewind.kernels.kinematics import joint_keys
+from treewind.kernels.kinematics import gltf_rotation_keys, joint_keys
 from treewind.state import TreeModel
 from treewind.trees.measures import rest_pose
 
@@ -161,8 +161,8 @@ def write_animated_glb(
         # plain dicts, not pygltflib objects: a stand has tens of thousands of joints
         # (GlbBuilder.save)
         nodes = [
-            {"name": f"{model.name}/segment{s}", "translation": offset[j].tolist()}
-            for j, s in enumerate(kept.tolist())
+            {"name": f"{model.name}/segment{s}", "translation": xyz}
+            for s, xyz in zip(kept.tolist(), offset.tolist(), strict=True)
         ]
         for j in np.flatnonzero(has).tolist():
             nodes[kept_parent[j]].setdefault("children", []).append(node0 + j)
@@ -176,12 +176,9 @@ def write_animated_glb(
             np.where(has, kept[np.maximum(kept_parent, 0)], -1),  # the parent joint's segment
             local,
         )
-        # one hemisphere along each joint's keys, then glTF order and axes
-        for n in range(1, len(frames)):
-            flip = np.sum(local[n] * local[n - 1], axis=1) < 0.0
-            local[n, flip] *= -1.0
-        keys = _to_y_up_quat(local.reshape(-1, 4)).reshape(len(frames), len(kept), 4)
-        keys = np.ascontiguousarray(keys.transpose(1, 0, 2))  # (joints, frames, 4)
+        # one hemisphere along each joint's keys, glTF order and axes, (joints, frames, 4)
+        keys = np.empty((len(kept), len(frames), 4))
+        gltf_rotation_keys(local, keys)
         if quantize:
             data = np.round(np.clip(keys, -1.0, 1.0) * 32767.0).astype(np.int16)
             component, normalized = pygltflib.SHORT, True
@@ -195,7 +192,7 @@ def write_animated_glb(
         output["type"] = pygltflib.VEC4
         if normalized:
             output["normalized"] = True
-        glb.gltf.accessors.extend({**output, "byteOffset": j * per_joint} for j in range(len(kept)))
+        glb.gltf.accessors.extend(dict(output, byteOffset=j * per_joint) for j in range(len(kept)))
         samplers.extend(
             {"input": time_accessor, "output": accessor0 + j, "interpolation": "LINEAR"}
             for j in range(len(kept))

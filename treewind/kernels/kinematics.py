@@ -159,3 +159,22 @@ def joint_keys(parent, rest_rotation, joint_rotation, kept, kept_parent, out):
                 out[f, j, 0], out[f, j, 1], out[f, j, 2], out[f, j, 3] = kq.multiply_parts(
                     a[0], -a[1], -a[2], -a[3], r[0], r[1], r[2], r[3]
                 )
+
+
+@njit(cache=True, parallel=True)
+def gltf_rotation_keys(local, out):
+    """The joints' keys (`joint_keys`) as glTF wants them: local (F, K, 4) rotations
+    (w, x, y, z), z up, frame-major; out (K, F, 4) joint-major, in glTF's order
+    (x, y, z, w) and y-up axes ((x, y, z) -> (x, z, -y), `tree_mesh.z_up_to_y_up`),
+    each key on the hemisphere of the one before it (q and -q are one rotation; a
+    viewer interpolates the short way only between keys with a positive dot product).
+    Joints in parallel, each on its own."""
+    frames, joints = local.shape[0], local.shape[1]
+    for j in prange(joints):
+        p0, p1, p2, p3 = local[0, j, 0], local[0, j, 1], local[0, j, 2], local[0, j, 3]
+        for n in range(frames):
+            q0, q1, q2, q3 = local[n, j, 0], local[n, j, 1], local[n, j, 2], local[n, j, 3]
+            if n > 0 and q0 * p0 + q1 * p1 + q2 * p2 + q3 * p3 < 0.0:
+                q0, q1, q2, q3 = -q0, -q1, -q2, -q3
+            out[j, n, 0], out[j, n, 1], out[j, n, 2], out[j, n, 3] = q1, q3, -q2, q0
+            p0, p1, p2, p3 = q0, q1, q2, q3

@@ -119,3 +119,21 @@ def exp_parts(v0, v1, v2):
         w, x, y, z = np.cos(0.5 * angle), s * v0, s * v1, s * v2
     n = np.sqrt(w**2 + x**2 + y**2 + z**2)
     return w / n, x / n, y / n, z / n
+
+
+@njit(cache=True)
+def rotate_rows(q, v, out):
+    """out[r] = `rotate`(q[r], v[r]) for rows q (n, 4), v (n, 3), out (n, 3)."""
+    for r in range(q.shape[0]):
+        out[r, 0], out[r, 1], out[r, 2] = rotate_parts(
+            q[r, 0], q[r, 1], q[r, 2], q[r, 3], v[r, 0], v[r, 1], v[r, 2]
+        )
+
+
+@njit(cache=True)
+def multiply_rows(a, b, out):
+    """out[r] = a[r] * b[r] (the Hamilton product) for rows (n, 4)."""
+    for r in range(a.shape[0]):
+        out[r, 0], out[r, 1], out[r, 2], out[r, 3] = multiply_parts(
+            a[r, 0], a[r, 1], a[r, 2], a[r, 3], b[r, 0], b[r, 1], b[r, 2], b[r, 3]
+        )
