@@ -54,7 +54,9 @@ PARALLEL_MIN_SECONDS = 2e-3
 #: by 55/180. Issue 20's (the sorted layout's p2g and g2p, multigrid: one finest-level
 #: half sweep, max_abs, gather_rows) likewise, on a day it took 147 ns (scaled by 55/147);
 #: sort_cells (the reseeding's classification, counts and placement, per particle) is
-#: estimated from the stage's time.
+#: estimated from the stage's time. Issue 20's second part: k_eps (the step rewritten with
+#: the addition theorems) and cell_mean_tke (the sorted layout's slab kernel) on a day
+#: sample_velocity took 242 ns (scaled by 55/242).
 SERIAL_SECONDS_PER_ITEM = {
     "divergence": 0.6e-9,
     "pcg": 3.4e-9,
@@ -70,9 +72,9 @@ SERIAL_SECONDS_PER_ITEM = {
     "spread_points": 72e-9,
     "cell_strain": 3.5e-9,
     "sample_cells": 19e-9,
-    "cell_mean_tke": 21e-9,
+    "cell_mean_tke": 4.9e-9,
     "strain_particles": 6.8e-6,
-    "k_eps": 110e-9,
+    "k_eps": 34e-9,
     "drag": 6.6e-9,
     "noise": 38e-9,
     "articulated": 780e-9,
