@@ -26,7 +26,8 @@ def _corner(x, offset, size, periodic):
     on a face grid with `size` samples along the axis."""
     g = x - offset
     if periodic:
-        g -= size * np.floor(g / size)
+        if g < 0.0 or g >= size:  # (inside, the wrap subtracts 0: skip its division)
+            g -= size * np.floor(g / size)
         i = int(np.floor(g))
         return i, g - i
     i = int(np.floor(g))
@@ -105,15 +106,15 @@ def sample_face_pair(grid_a, grid_b, gx, gy, gz, ox, oy, oz, y_periodic):
 
 @njit(cache=True, parallel=True)
 def sample_velocity(u, v, w, position, origin, h, y_periodic, out):
-    """Grid velocity at each particle: (n, 3) m/s written to out."""
+    """Grid velocity at each particle: (n, 3) m/s written to out (`sample_face` of the
+    three grids, with the six axis stencils located once: `_sample_three`)."""
     n = position.shape[0]
+    nx, ny, nz = w.shape[0], u.shape[1], u.shape[2]
     for p in prange(n):
         gx = (position[p, 0] - origin[0]) / h
         gy = (position[p, 1] - origin[1]) / h
         gz = (position[p, 2] - origin[2]) / h
-        out[p, 0] = sample_face(u, gx, gy, gz, 0.0, 0.5, 0.5, y_periodic)
-        out[p, 1] = sample_face(v, gx, gy, gz, 0.5, 0.0, 0.5, y_periodic)
-        out[p, 2] = sample_face(w, gx, gy, gz, 0.5, 0.5, 0.0, y_periodic)
+        out[p, 0], out[p, 1], out[p, 2] = _sample_three(u, v, w, gx, gy, gz, nx, ny, nz, y_periodic)
 
 
 @njit(cache=True, inline="always")
