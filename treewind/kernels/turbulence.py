@@ -30,7 +30,7 @@ with the virtual origin), so no per-particle record of k0, eps0 is needed.
 import numpy as np
 from numba import njit, prange
 
-from treewind.kernels.transfer import sample_face, sample_face_pair
+from treewind.kernels.transfer import _corner
 
 
 @njit(cache=True)
@@ -148,28 +148,69 @@ def cell_strain(u, v, w, r, y_periodic, h, z0, out):
                 out[i, j, k] = 2.0 * (s_xy * s_xy + s_xz * s_xz + s_yz * s_yz)
 
 
+@njit(cache=True, inline="always")
+def _cell_stencil(gx, gy, gz, nx, ny, nz, y_periodic):
+    """`transfer._stencil` of a cell-centred grid (nx, ny, nz) (offset 1/2 on every
+    axis) at a point in cell units: i, j, j1, k, fx, fy, fz."""
+    i, fx = _corner(gx, 0.5, nx, False)
+    k, fz = _corner(gz, 0.5, nz, False)
+    if y_periodic:
+        j, fy = _corner(gy, 0.5, ny, True)
+        j1 = (j + 1) % ny
+    else:
+        j, fy = _corner(gy, 0.5, ny, False)
+        j1 = j + 1
+    return i, j, j1, k, fx, fy, fz
+
+
 @njit(cache=True, parallel=True)
 def sample_cells(field, position, origin, h, y_periodic, out):
     """Trilinear sample of a cell-centred field (nx, ny, nz) at each particle, (n,);
-    constant beyond the outer cell centres, wrapped in y when periodic."""
+    constant beyond the outer cell centres, wrapped in y when periodic (`sample_face`'s
+    arithmetic, its stencil specialised to the cell centres)."""
+    nx, ny, nz = field.shape
     for p in prange(position.shape[0]):
         gx = (position[p, 0] - origin[0]) / h
         gy = (position[p, 1] - origin[1]) / h
         gz = (position[p, 2] - origin[2]) / h
-        out[p] = sample_face(field, gx, gy, gz, 0.5, 0.5, 0.5, y_periodic)
+        i, j, j1, k, fx, fy, fz = _cell_stencil(gx, gy, gz, nx, ny, nz, y_periodic)
+        c00 = field[i, j, k] * (1 - fx) + field[i + 1, j, k] * fx
+        c10 = field[i, j1, k] * (1 - fx) + field[i + 1, j1, k] * fx
+        c01 = field[i, j, k + 1] * (1 - fx) + field[i + 1, j, k + 1] * fx
+        c11 = field[i, j1, k + 1] * (1 - fx) + field[i + 1, j1, k + 1] * fx
+        out[p] = (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz
 
 
 @njit(cache=True, parallel=True)
 def sample_cell_pairs(field, position, origin, h, y_periodic, out):
     """`sample_cells` of a cell-centred pair of fields (nx, ny, nz, 2) (k and eps) at
-    each point, out (n, 2), the weights computed once."""
+    each point, out (n, 2), the weights computed once (`sample_face_pair`'s
+    arithmetic)."""
+    nx, ny, nz = field.shape[0], field.shape[1], field.shape[2]
     for p in prange(position.shape[0]):
         gx = (position[p, 0] - origin[0]) / h
         gy = (position[p, 1] - origin[1]) / h
         gz = (position[p, 2] - origin[2]) / h
-        a, b = sample_face_pair(field[..., 0], field[..., 1], gx, gy, gz, 0.5, 0.5, 0.5, y_periodic)
-        out[p, 0] = a
-        out[p, 1] = b
+        i, j, j1, k, fx, fy, fz = _cell_stencil(gx, gy, gz, nx, ny, nz, y_periodic)
+        w000 = (1 - fx) * (1 - fy) * (1 - fz)
+        w100 = fx * (1 - fy) * (1 - fz)
+        w010 = (1 - fx) * fy * (1 - fz)
+        w110 = fx * fy * (1 - fz)
+        w001 = (1 - fx) * (1 - fy) * fz
+        w101 = fx * (1 - fy) * fz
+        w011 = (1 - fx) * fy * fz
+        w111 = fx * fy * fz
+        for c in range(2):
+            out[p, c] = (
+                w000 * field[i, j, k, c]
+                + w100 * field[i + 1, j, k, c]
+                + w010 * field[i, j1, k, c]
+                + w110 * field[i + 1, j1, k, c]
+                + w001 * field[i, j, k + 1, c]
+                + w101 * field[i + 1, j, k + 1, c]
+                + w011 * field[i, j1, k + 1, c]
+                + w111 * field[i + 1, j1, k + 1, c]
+            )
 
 
 # --- strain from the particles (the thesis's method) ------------------------------------
