@@ -2,7 +2,7 @@
 # 12 -> 15 m/s wind on a 1.6 m FLIP grid, two-way coupled, with the tke budget: the
 # thesis's stand experiment (Selino 2011, Figs. 4.1 and 4.2). The front row slows the
 # air for the rows behind it, and the windward half of each crown shelters its leeward
-# half. About 1.9 s per frame on 2 cores (3 minutes for the 4 s):
+# half. About 0.4 s per frame on 2 cores (about a minute for the 4 s, with the build):
 #   treewind simulate configs/stand18.yaml -o out/stand18
 #   treewind analyze out/stand18 --start 2     # sheltering across the stand
 # SI units; `treewind config check configs/stand18.yaml` prints every value.
