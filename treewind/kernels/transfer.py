@@ -69,18 +69,27 @@ def sample_face(grid, gx, gy, gz, ox, oy, oz, y_periodic):
     return (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz
 
 
+@njit(cache=True, inline="always")
+def corner_weights(fx, fy, fz):
+    """The trilinear weights of the eight corners (w000, w100, w010, w110, w001, w101,
+    w011, w111), w_abc the weight of corner (i + a, j + b, k + c)."""
+    return (
+        (1 - fx) * (1 - fy) * (1 - fz),
+        fx * (1 - fy) * (1 - fz),
+        (1 - fx) * fy * (1 - fz),
+        fx * fy * (1 - fz),
+        (1 - fx) * (1 - fy) * fz,
+        fx * (1 - fy) * fz,
+        (1 - fx) * fy * fz,
+        fx * fy * fz,
+    )
+
+
 @njit(cache=True)
 def sample_face_pair(grid_a, grid_b, gx, gy, gz, ox, oy, oz, y_periodic):
     """`sample_face` of two grids of the same shape at the same point (weights once)."""
     i, j, j1, k, fx, fy, fz = _stencil(grid_a.shape, gx, gy, gz, ox, oy, oz, y_periodic)
-    w000 = (1 - fx) * (1 - fy) * (1 - fz)
-    w100 = fx * (1 - fy) * (1 - fz)
-    w010 = (1 - fx) * fy * (1 - fz)
-    w110 = fx * fy * (1 - fz)
-    w001 = (1 - fx) * (1 - fy) * fz
-    w101 = fx * (1 - fy) * fz
-    w011 = (1 - fx) * fy * fz
-    w111 = fx * fy * fz
+    w000, w100, w010, w110, w001, w101, w011, w111 = corner_weights(fx, fy, fz)
     a = (
         w000 * grid_a[i, j, k]
         + w100 * grid_a[i + 1, j, k]
@@ -385,6 +394,23 @@ def advect_rk2(u, v, w, position, origin, h, y_periodic, dt, first_stage):
         _midpoint_move(u, v, w, position, p, gx, gy, gz, a, b, c, h, dt, y_periodic)
 
 
+@njit(cache=True, inline="always")
+def _wrap_into_cell(position, p, lo, hi, y_periodic, margin, origin, h, nx, ny, nz):
+    """Particle p, inside the box along x: y wrapped (periodic) or clamped `margin`
+    inside the walls and z clamped, in place; returns its cell (i, j, k)."""
+    x, y, z = position[p, 0], position[p, 1], position[p, 2]
+    if y_periodic:
+        y = y - (hi[1] - lo[1]) * np.floor((y - lo[1]) / (hi[1] - lo[1]))
+    else:
+        y = min(max(y, lo[1] + margin), hi[1] - margin)
+    z = min(max(z, lo[2] + margin), hi[2] - margin)
+    position[p, 1], position[p, 2] = y, z
+    i = min(max(int((x - origin[0]) / h), 0), nx - 1)
+    j = min(max(int((y - origin[1]) / h), 0), ny - 1)
+    k = min(max(int((z - origin[2]) / h), 0), nz - 1)
+    return i, j, k
+
+
 @njit(cache=True)
 def sort_into_cells(position, lo, hi, y_periodic, margin, origin, h, source, counts, cell_of):
     """The particles to keep and their cells, in one pass.
@@ -399,21 +425,11 @@ def sort_into_cells(position, lo, hi, y_periodic, margin, origin, h, source, cou
     counts[:] = 0
     n = position.shape[0]
     kept = 0
-    width = hi[1] - lo[1]
     for p in range(n):
         x = position[p, 0]
         if x < lo[0] or x >= hi[0]:
             continue
-        y, z = position[p, 1], position[p, 2]
-        if y_periodic:
-            y = y - width * np.floor((y - lo[1]) / width)
-        else:
-            y = min(max(y, lo[1] + margin), hi[1] - margin)
-        z = min(max(z, lo[2] + margin), hi[2] - margin)
-        position[p, 1], position[p, 2] = y, z
-        i = min(max(int((x - origin[0]) / h), 0), nx - 1)
-        j = min(max(int((y - origin[1]) / h), 0), ny - 1)
-        k = min(max(int((z - origin[2]) / h), 0), nz - 1)
+        i, j, k = _wrap_into_cell(position, p, lo, hi, y_periodic, margin, origin, h, nx, ny, nz)
         counts[i, j, k] += 1
         source[kept] = p
         cell_of[kept] = (i * ny + j) * nz + k
@@ -634,22 +650,12 @@ def classify_cells(position, lo, hi, y_periodic, margin, origin, h, shape, cell_
     clamped in place, and cell_of (n,) the flat cell (i ny + j) nz + k of each particle
     (shape: (nx, ny, nz)), or -1 for those past the x ends (leaving)."""
     nx, ny, nz = shape
-    width = hi[1] - lo[1]
     for p in prange(position.shape[0]):
         x = position[p, 0]
         if x < lo[0] or x >= hi[0]:
             cell_of[p] = -1
             continue
-        y, z = position[p, 1], position[p, 2]
-        if y_periodic:
-            y = y - width * np.floor((y - lo[1]) / width)
-        else:
-            y = min(max(y, lo[1] + margin), hi[1] - margin)
-        z = min(max(z, lo[2] + margin), hi[2] - margin)
-        position[p, 1], position[p, 2] = y, z
-        i = min(max(int((x - origin[0]) / h), 0), nx - 1)
-        j = min(max(int((y - origin[1]) / h), 0), ny - 1)
-        k = min(max(int((z - origin[2]) / h), 0), nz - 1)
+        i, j, k = _wrap_into_cell(position, p, lo, hi, y_periodic, margin, origin, h, nx, ny, nz)
         cell_of[p] = (i * ny + j) * nz + k
 
 

@@ -30,7 +30,7 @@ with the virtual origin), so no per-particle record of k0, eps0 is needed.
 import numpy as np
 from numba import njit, prange
 
-from treewind.kernels.transfer import _corner
+from treewind.kernels.transfer import _corner, corner_weights
 
 
 @njit(cache=True)
@@ -192,14 +192,7 @@ def sample_cell_pairs(field, position, origin, h, y_periodic, out):
         gy = (position[p, 1] - origin[1]) / h
         gz = (position[p, 2] - origin[2]) / h
         i, j, j1, k, fx, fy, fz = _cell_stencil(gx, gy, gz, nx, ny, nz, y_periodic)
-        w000 = (1 - fx) * (1 - fy) * (1 - fz)
-        w100 = fx * (1 - fy) * (1 - fz)
-        w010 = (1 - fx) * fy * (1 - fz)
-        w110 = fx * fy * (1 - fz)
-        w001 = (1 - fx) * (1 - fy) * fz
-        w101 = fx * (1 - fy) * fz
-        w011 = (1 - fx) * fy * fz
-        w111 = fx * fy * fz
+        w000, w100, w010, w110, w001, w101, w011, w111 = corner_weights(fx, fy, fz)
         for c in range(2):
             out[p, c] = (
                 w000 * field[i, j, k, c]
