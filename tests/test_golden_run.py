@@ -12,7 +12,12 @@ run of that issue's code still gave every recorded hash, and the record was made
 with the new default. Issue 20 wrote the glTF with its own serialiser instead of
 pygltflib's: the file's parsed JSON and binary chunk were equal to those the previous
 writer gave for the same cache, and only the glTF's hash was recorded again (the
-branch solver's allocation-free rewrite of that issue changed no cache hash).
+branch solver's allocation-free rewrite of that issue changed no cache hash). Later in
+issue 20 the Weber-Penn growth moved into numba (`treewind.kernels.growth`), forming
+the 3x3 frame products in one fixed order instead of through numpy's BLAS (whose
+kernel fuses multiply-adds): the trees' topology, radii and leaf counts stayed the
+same, their points moved by less than 1e-12 m (8e-15 m in the aspen; all 14 presets
+and Arbaro species checked), and the record was made again.
 
 A mismatch after a change of numpy, numba, the compiler or the machine's libm is not a
 bug in itself (they may round differently): look at what changed, then record again with

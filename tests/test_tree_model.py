@@ -76,19 +76,37 @@ def test_leaves_round_trip_through_segment_frames():
     assert total_leaf_area(tree) == pytest.approx(20 * np.pi / 4 * 0.08 * 0.05)
 
 
+def _set(name, index, value):
+    """A mutation of one column of a tree's segments (see the test below)."""
+
+    def mutate(columns):
+        columns[name][index] = value(columns) if callable(value) else value
+
+    return mutate
+
+
 @pytest.mark.parametrize(
     "mutate,fragment",
     [
-        (lambda b: b._parent.__setitem__(5, 7), "segment 5: its parent does not come before it"),
-        (lambda b: b._tip.__setitem__(3, b._base[3]), "segment 3: length is zero"),
-        (lambda b: b._radius_tip.__setitem__(4, -0.01), "segment 4: radius must be positive"),
-        (lambda b: b._base.__setitem__(2, np.array([np.nan, 0, 0])), "segment 2: base or tip"),
-        (lambda b: b._parent.__setitem__(6, -1), "exactly one root"),
+        (_set("parent", 5, 7), "segment 5: its parent does not come before it"),
+        (_set("tip", 3, lambda c: c["base"][3]), "segment 3: length is zero"),
+        (_set("radius_tip", 4, -0.01), "segment 4: radius must be positive"),
+        (_set("base", 2, [np.nan, 0, 0]), "segment 2: base or tip"),
+        (_set("parent", 6, -1), "exactly one root"),
     ],
 )
 def test_invalid_trees_name_the_segment(mutate, fragment):
-    builder, _, _ = random_tree(n=10)
-    mutate(builder)
+    _, base, tip = random_tree(n=10)
+    columns = {
+        "parent": np.array([-1, 0, 0, 1, 1, 2, 2, 3, 5, 8]),
+        "base": base,
+        "tip": tip,
+        "radius_base": np.full(10, 0.05),
+        "radius_tip": np.full(10, 0.03),
+    }
+    mutate(columns)
+    builder = TreeBuilder("random")
+    builder.add_segments(**columns, order=np.ones(10), branch=np.arange(10))
     with pytest.raises(TreeError, match=fragment):
         builder.finalize(default_wood())
 

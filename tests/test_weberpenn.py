@@ -423,6 +423,36 @@ def test_special_parameter_variants_valid() -> None:
         assert tree.n_leaves > 0
 
 
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        {},
+        {"1CurveV": -40.0, "2SegSplits": 0.2, "0BaseSplits": 2},  # helix, splits
+        {"2CurveV": -30.0, "1SegSplits": 0.5, "PruneRatio": 1.0},  # pruning
+    ],
+    ids=["aspen", "helix-and-splits", "pruned"],
+)
+def test_unsplit_stems_grow_the_bits_of_the_general_walk(monkeypatch, overrides) -> None:
+    """A stem without splits grows in one kernel call (`unsplit_stem_frames`); a stem
+    that splits walks its segments one `segment_frame` at a time, drawing the split
+    angles between them. Both must give the same tree, bit for bit: the fast path is
+    only a way of skipping the walk. Forcing every stem through the walk must change
+    no array of the quaking aspen preset, nor of variants with a helix (negative
+    nCurveV), splits and base splits, and pruning."""
+    from treewind.trees import weberpenn
+    from treewind.trees.load import read_preset
+
+    preset = Path(__file__).resolve().parents[1] / "samples" / "trees" / "quaking_aspen.yaml"
+    params = {**read_preset(preset), **overrides}
+    fast = generate(params, seed=4, refine_flare=True)
+    monkeypatch.setattr(weberpenn._Generator, "_never_splits", lambda self, level, res: False)
+    walked = generate(params, seed=4, refine_flare=True)
+    arrays = [k for k, v in vars(fast).items() if isinstance(v, np.ndarray)]
+    assert len(arrays) >= 10
+    for key in arrays:
+        np.testing.assert_array_equal(getattr(fast, key), getattr(walked, key), err_msg=key)
+
+
 def test_flare_refinement_follows_the_radius_profile() -> None:
     """Weber & Penn 1995, section 4 ("flare"): the trunk swells below z = 1/8 of its
     length. With refine_flare the first trunk segment is cut into pieces whose radii

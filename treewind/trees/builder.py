@@ -20,6 +20,20 @@ LEAF_AREA_FACTOR = np.pi / 4.0
 
 _Z = np.array([0.0, 0.0, 1.0])
 
+#: The builder's columns: name -> (dtype, row width; 0 for a scalar per row).
+_SEGMENT_COLUMNS = {
+    "parent": (np.int64, 0),
+    "base": (np.float64, 3),
+    "tip": (np.float64, 3),
+    "radius_base": (np.float64, 0),
+    "radius_tip": (np.float64, 0),
+    "order": (np.int64, 0),
+    "branch": (np.int64, 0),
+    "density": (np.float64, 0),
+    "youngs": (np.float64, 0),
+}
+_LEAF_COLUMNS = ("segment", "position", "axis", "normal", "size")
+
 
 class TreeError(TreewindInputError):
     """A tree whose segments or leaves are not a valid tree."""
@@ -33,20 +47,15 @@ class TreeBuilder:
 
     def __init__(self, name: str = "tree"):
         self.name = name
-        self._parent: list[int] = []
-        self._base: list = []
-        self._tip: list = []
-        self._radius_base: list[float] = []
-        self._radius_tip: list[float] = []
-        self._order: list[int] = []
-        self._branch: list[int] = []
-        self._density: list[float] = []
-        self._youngs: list[float] = []
-        self._leaf_segment: list[int] = []
-        self._leaf_position: list = []
-        self._leaf_axis: list = []
-        self._leaf_normal: list = []
-        self._leaf_size: list = []
+        # Blocks of rows, in the order added; a single add is a block of one row.
+        # Segment columns: parent (k,) int64, base and tip (k, 3) m, radius_base and
+        # radius_tip (k,) m, order and branch (k,) int64, density (k,) kg/m^3 and
+        # youngs (k,) Pa (NaN: the tree's material). Leaf columns: segment (k,) int64,
+        # position, axis, normal (k, 3), size (k, 2) m (length, width).
+        self._segment_blocks: dict[str, list[np.ndarray]] = {
+            name: [] for name in _SEGMENT_COLUMNS
+        }
+        self._leaf_blocks: dict[str, list[np.ndarray]] = {name: [] for name in _LEAF_COLUMNS}
 
     def add_segment(
         self,
@@ -65,43 +74,53 @@ class TreeBuilder:
         density (kg/m^3) and youngs_modulus (Pa) left as NaN follow the tree's material
         (`finalize`), age-varying by `treewind.trees.wood`.
         """
-        self._parent.append(int(parent))
-        self._base.append(base)
-        self._tip.append(tip)
-        self._radius_base.append(float(radius_base))
-        self._radius_tip.append(float(radius_tip))
-        self._order.append(int(order))
-        self._branch.append(int(branch))
-        self._density.append(float(density))
-        self._youngs.append(float(youngs_modulus))
-        return len(self._parent) - 1
+        self._add_segment_block(
+            parent=[int(parent)],
+            base=[base],
+            tip=[tip],
+            radius_base=[float(radius_base)],
+            radius_tip=[float(radius_tip)],
+            order=[int(order)],
+            branch=[int(branch)],
+            density=[float(density)],
+            youngs=[float(youngs_modulus)],
+        )
+        return self.segment_count - 1
 
     def add_segments(self, parent, base, tip, radius_base, radius_tip, order, branch) -> None:
         """Add many segments at once: (k,) and (k, 3) arrays, as `add_segment`."""
-        self._parent.extend(np.asarray(parent, dtype=np.int64).tolist())
-        self._base.extend(np.asarray(base, dtype=np.float64))
-        self._tip.extend(np.asarray(tip, dtype=np.float64))
-        self._radius_base.extend(np.asarray(radius_base, dtype=np.float64).tolist())
-        self._radius_tip.extend(np.asarray(radius_tip, dtype=np.float64).tolist())
-        self._order.extend(np.asarray(order, dtype=np.int64).tolist())
-        self._branch.extend(np.asarray(branch, dtype=np.int64).tolist())
         k = len(np.asarray(parent))
-        self._density.extend([np.nan] * k)
-        self._youngs.extend([np.nan] * k)
+        self._add_segment_block(
+            parent=parent,
+            base=base,
+            tip=tip,
+            radius_base=radius_base,
+            radius_tip=radius_tip,
+            order=order,
+            branch=branch,
+            density=np.full(k, np.nan),
+            youngs=np.full(k, np.nan),
+        )
+
+    def _add_segment_block(self, **columns) -> None:
+        for name, (dtype, width) in _SEGMENT_COLUMNS.items():
+            block = np.asarray(columns[name], dtype=dtype)
+            self._segment_blocks[name].append(block.reshape((-1, width) if width else -1))
+
+    @property
+    def segment_count(self) -> int:
+        return sum(len(block) for block in self._segment_blocks["parent"])
 
     def add_leaves(self, segment, position, axis, normal, length, width) -> None:
         """Add leaves: segment (k,) int; position, axis, normal (k, 3) world (m, unit,
         unit); length, width (k,) m. `axis` runs from the leaf's base to its tip."""
         segment = np.atleast_1d(np.asarray(segment, dtype=np.int64))
         k = len(segment)
-        self._leaf_segment.extend(segment.tolist())
-        for store, vectors in (
-            (self._leaf_position, position),
-            (self._leaf_axis, axis),
-            (self._leaf_normal, normal),
-        ):
-            store.extend(np.broadcast_to(np.asarray(vectors, dtype=np.float64), (k, 3)))
-        self._leaf_size.extend(
+        blocks = self._leaf_blocks
+        blocks["segment"].append(segment)
+        for name, vectors in (("position", position), ("axis", axis), ("normal", normal)):
+            blocks[name].append(np.broadcast_to(np.asarray(vectors, dtype=np.float64), (k, 3)))
+        blocks["size"].append(
             np.stack(
                 [
                     np.broadcast_to(np.asarray(length, float), k),
@@ -117,14 +136,12 @@ class TreeBuilder:
         Segments without their own wood properties get those of `material` (varying with
         age, see `treewind.trees.wood`).
         """
-        m = len(self._parent)
+        m = self.segment_count
         if m == 0:
             raise TreeError(f"{self.name}: the tree has no segments.")
-        parent = np.asarray(self._parent, dtype=np.int64)
-        base = np.asarray(self._base, dtype=np.float64).reshape(m, 3)
-        tip = np.asarray(self._tip, dtype=np.float64).reshape(m, 3)
-        radius_base = np.asarray(self._radius_base)
-        radius_tip = np.asarray(self._radius_tip)
+        column = {name: np.concatenate(blocks) for name, blocks in self._segment_blocks.items()}
+        parent, base, tip = column["parent"], column["base"], column["tip"]
+        radius_base, radius_tip = column["radius_base"], column["radius_tip"]
         self._check_segments(parent, base, tip, radius_base, radius_tip)
 
         length = np.linalg.norm(tip - base, axis=1)
@@ -150,8 +167,8 @@ class TreeBuilder:
             )
             np.add.at(leaf_count, leaves["segment"], 1)
         youngs_modulus, density = wood_properties(radius_base, radius_tip, material)
-        seg_density = np.where(np.isnan(self._density), density, self._density)
-        seg_youngs = np.where(np.isnan(self._youngs), youngs_modulus, self._youngs)
+        seg_density = np.where(np.isnan(column["density"]), density, column["density"])
+        seg_youngs = np.where(np.isnan(column["youngs"]), youngs_modulus, column["youngs"])
         return TreeModel(
             name=self.name,
             segment_parent=parent.astype(np.int32),
@@ -164,8 +181,8 @@ class TreeBuilder:
             segment_youngs_modulus=np.asarray(seg_youngs, dtype=np.float64),
             segment_leaf_area=leaf_area,
             segment_leaf_count=leaf_count.astype(np.int32),
-            segment_branch=np.asarray(self._branch, dtype=np.int32),
-            segment_order=np.asarray(self._order, dtype=np.int32),
+            segment_branch=column["branch"].astype(np.int32),
+            segment_order=column["order"].astype(np.int32),
             leaf_segment=leaves["segment"].astype(np.int32),
             leaf_offset=leaves["offset"],
             leaf_rotation=leaves["rotation"],
@@ -200,7 +217,8 @@ class TreeBuilder:
         fail(~(radius_base > 0) | ~(radius_tip > 0), "radius must be positive")
 
     def _leaves(self, m: int, base: np.ndarray, world_rotation: np.ndarray) -> dict:
-        k = len(self._leaf_segment)
+        blocks = self._leaf_blocks
+        k = sum(len(block) for block in blocks["segment"])
         if k == 0:
             return {
                 "segment": np.zeros(0, np.int64),
@@ -208,11 +226,10 @@ class TreeBuilder:
                 "rotation": np.zeros((0, 4)),
                 "size": np.zeros((0, 2)),
             }
-        segment = np.asarray(self._leaf_segment, dtype=np.int64)
-        position = np.asarray(self._leaf_position).reshape(k, 3)
-        axis = np.asarray(self._leaf_axis).reshape(k, 3)
-        normal = np.asarray(self._leaf_normal).reshape(k, 3)
-        size = np.asarray(self._leaf_size).reshape(k, 2)
+        segment = np.concatenate(blocks["segment"])
+        position, axis, normal, size = (
+            np.concatenate(blocks[name]) for name in ("position", "axis", "normal", "size")
+        )
         bad = (segment < 0) | (segment >= m)
         if bad.any():
             raise TreeError(

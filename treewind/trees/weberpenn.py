@@ -70,6 +70,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from treewind.errors import TreewindInputError
+from treewind.kernels.growth import (
+    place_segments,
+    segment_frame,
+    split_frame,
+    tapered_radii,
+    unsplit_stem_frames,
+)
 from treewind.trees.weberpenn_params import (
     DEFAULTS,
     IGNORED_PARAMS,
@@ -295,28 +302,9 @@ def stem_radius(z: np.ndarray, radius: float, length: float, taper: float, flare
     floored at ``MIN_RADIUS_FRACTION * radius``.
     """
     z = np.asarray(z, dtype=np.float64)
-    if taper < 1.0:
-        unit = taper
-    elif taper < 2.0:
-        unit = 2.0 - taper
-    else:
-        unit = 0.0
-    taper_z = radius * (1.0 - unit * z)
-    if taper < 1.0:
-        r = taper_z
-    else:
-        z2 = (1.0 - z) * length
-        tz = np.maximum(taper_z, 1e-300)
-        if taper < 2.0:
-            depth = np.ones_like(z)
-            z3 = z2
-        else:
-            depth = np.where(z2 < taper_z, 1.0, taper - 2.0)
-            z3 = np.abs(z2 - 2.0 * tz * np.floor(z2 / (2.0 * tz) + 0.5))
-        sphere = np.sqrt(np.maximum(tz**2 - (z3 - tz) ** 2, 0.0))
-        r = (1.0 - depth) * taper_z + depth * sphere
-        if taper < 2.0:
-            r = np.where(z3 >= taper_z, taper_z, r)
+    r = np.empty(z.size)
+    tapered_radii(np.ascontiguousarray(z).reshape(-1), radius, length, taper, r)
+    r = r.reshape(z.shape)
     if flare is not None:
         y = np.maximum(0.0, 1.0 - 8.0 * z)
         r = r * (flare * (np.power(100.0, y) - 1.0) / 100.0 + 1.0)
@@ -328,28 +316,9 @@ def stem_radius(z: np.ndarray, radius: float, length: float, taper: float, flare
 # --------------------------------------------------------------------------------------------
 
 
-def _rot_x(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
 def _rot_z(a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _rot_axis(axis: np.ndarray, a: float) -> np.ndarray:
-    """Rodrigues rotation matrix about unit ``axis`` (3,) by ``a`` radians."""
-    x, y, z = axis
-    c, s = math.cos(a), math.sin(a)
-    t = 1.0 - c
-    return np.array(
-        [
-            [t * x * x + c, t * x * y - s * z, t * x * z + s * y],
-            [t * x * y + s * z, t * y * y + c, t * y * z - s * x],
-            [t * x * z - s * y, t * y * z + s * x, t * z * z + c],
-        ]
-    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -469,20 +438,10 @@ class _Generator:
         bends = self._curve_angles(lvl, res)
         out = []
         stack = [(0, -1, stem.frame, np.zeros(3), self._new_branch(), False, bends)]
+        twist = 2.0 * math.pi / res if helix else 0.0
         while stack:
             k, par, frame, u, bid, clone, bends = stack.pop()
-            if helix:
-                frame = frame @ _rot_z(2.0 * math.pi / res)
-            frame = frame @ _rot_x(float(bends[k]))
-            if attract != 0.0:
-                d = frame[:, 2]
-                decl = math.acos(max(-1.0, min(1.0, d[2])))
-                axis = np.array([-d[1], d[0], 0.0])  # d x up
-                na = math.hypot(axis[0], axis[1])
-                if na > 1e-9:
-                    ang = attract * decl / res
-                    ang = max(-(math.pi - decl), min(decl, ang))
-                    frame = _rot_axis(axis / na, -ang) @ frame
+            frame = segment_frame(frame, twist, float(bends[k]), attract, res)
             me = len(out)
             out.append((k, par, frame, u, bid, clone))
             if k + 1 >= res:
@@ -503,7 +462,7 @@ class _Generator:
                 split_v = self.var(self.lp(lvl, "SplitAngleV"))
                 ang = math.radians(self.lp(lvl, "SplitAngle") + split_v)
                 phi = spread0 + 2.0 * math.pi * j / (n_split + 1)
-                f = frame @ _rot_z(phi) @ _rot_x(ang) @ _rot_z(-phi)
+                f = split_frame(frame, phi, ang)
                 if j == 0:
                     items.append((k + 1, me, f, u_tip, bid, False, bends))
                 else:
@@ -521,6 +480,26 @@ class _Generator:
             stack.extend(reversed(items))
         return out
 
+    def _never_splits(self, level: int, res: int) -> bool:
+        """Whether the stem about to grow has no split (no clone) at any segment.
+
+        If so, the split error of its level is advanced as `_shape_points` would advance
+        it (segments 0..res-2, Floyd-Steinberg diffusion of nSegSplits) and True is
+        returned; otherwise the error is left as it was for `_shape_points` to walk.
+        """
+        if level == 0 and self.p["0BaseSplits"] > 0:
+            return False
+        seg_splits = self.lp(level, "SegSplits")
+        err = self.split_err[level]
+        for _ in range(res - 1):
+            v = seg_splits + err
+            n_split = int(math.floor(v + 0.5))
+            if n_split > 0:
+                return False
+            err = v - n_split
+        self.split_err[level] = err
+        return True
+
     def _new_branch(self) -> int:
         self.n_branch += 1
         return self.n_branch - 1
@@ -536,10 +515,27 @@ class _Generator:
         """Create the segments of one stem (and its clones), with pruning for level >= 1."""
         p, lvl = self.p, stem.level
         res = int(self.lp(lvl, "CurveRes"))
-        segs = self._shape_points(stem)
+        if self._never_splits(lvl, res):
+            bends = self._curve_angles(lvl, res)
+            bid = self._new_branch()
+            frames, u = np.empty((res, 3, 3)), np.empty((res, 3))
+            twist = 2.0 * math.pi / res if self.lp(lvl, "CurveV") < 0 else 0.0
+            attract = p["AttractionUp"] if lvl >= 2 else 0.0
+            unsplit_stem_frames(stem.frame, bends, twist, attract, frames, u)
+            ks = np.arange(res)
+            pars = ks - 1
+            bids = np.full(res, bid, dtype=np.int32)
+        else:
+            segs = self._shape_points(stem)
+            n = len(segs)
+            ks = np.fromiter((sg[0] for sg in segs), dtype=np.int64, count=n)
+            pars = np.fromiter((sg[1] for sg in segs), dtype=np.int64, count=n)
+            frames = np.array([sg[2] for sg in segs])  # (n, 3, 3)
+            u = np.array([sg[3] for sg in segs])  # (n, 3)
+            bids = np.fromiter((sg[4] for sg in segs), dtype=np.int32, count=n)
         length = stem.length
         if lvl >= 1 and p["PruneRatio"] > 0.0:
-            u_tips = np.array([u + f[:, 2] for (_, _, f, u, _, _) in segs])  # (s, 3)
+            u_tips = u + frames[:, :, 2]  # (s, 3)
             if not np.all(self._inside_envelope(stem.pos + (length / res) * u_tips)):
                 # Shorten in 5 % steps (`_PRUNE_FACTORS`) until every segment end is inside.
                 pts = stem.pos + (_PRUNE_FACTORS[:, None, None] * (length / res)) * u_tips[None]
@@ -552,17 +548,14 @@ class _Generator:
         radii = stem_radius(
             z, stem.radius, length, self.lp(lvl, "Taper"), p["Flare"] if lvl == 0 else None
         )
-        n = len(segs)
-        ks = np.fromiter((sg[0] for sg in segs), dtype=np.int64, count=n)
-        pars = np.fromiter((sg[1] for sg in segs), dtype=np.int64, count=n)
-        frames = np.array([sg[2] for sg in segs])  # (n, 3, 3)
-        u = np.array([sg[3] for sg in segs])  # (n, 3)
-        bids = np.fromiter((sg[4] for sg in segs), dtype=np.int32, count=n)
+        n = len(ks)
         start = self.n_seg
-        base = stem.pos + u * seglen
-        tip = base + frames[:, :, 2] * seglen
-        parent = np.where(pars < 0, stem.parent_seg, start + pars).astype(np.int32)
-        along = np.where(pars < 0, stem.along, 1.0)
+        base, tip = np.empty((n, 3)), np.empty((n, 3))
+        parent, along = np.empty(n, dtype=np.int32), np.empty(n)
+        place_segments(
+            stem.pos, u, frames, pars, seglen, stem.parent_seg, stem.along, start,
+            base, tip, parent, along,
+        )  # fmt: skip
         rb, rt = radii[ks], radii[ks + 1]
         self.blocks.append(
             (parent, base, tip, rb, rt, np.full(n, lvl, np.int32), bids, along, frames)
