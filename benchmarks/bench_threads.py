@@ -138,12 +138,14 @@ def _g2p(flip):
 
     saved = (flip.u.copy(), flip.v.copy(), flip.w.copy())
     position, velocity = flip.position.copy(), flip.velocity.copy()
+    cell_of = np.empty(len(position), dtype=np.int32)
+    margin = 1e-6 * flip.h
 
     def call(n=None):
         n = len(position) if n is None else n
         g2p_advect_sorted(
             flip.u, flip.v, flip.w, *saved, position[:n], velocity[:n], flip.origin, flip.h,
-            flip.y_periodic, 0.95, 0.05,
+            flip.y_periodic, 0.95, 0.05, flip.origin, flip._hi, margin, cell_of[:n],
         )  # fmt: skip
 
     return call

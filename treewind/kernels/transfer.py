@@ -498,11 +498,15 @@ def _sample_three(u, v, w, gx, gy, gz, nx, ny, nz, y_periodic):
 @njit(cache=True, parallel=True)
 def g2p_advect_sorted(
     u_new, v_new, w_new, u_old, v_old, w_old, position, velocity, origin, h, y_periodic,
-    flip_ratio, dt,
+    flip_ratio, dt, lo, hi, margin, cell_of,
 ):  # fmt: skip
     """`grid_to_particles_and_advect` with the stencils shared between the three grids
     (and between the new and old grids): the same FLIP/PIC blend and midpoint rule.
-    position, velocity (n, 3), float32 or float64, updated in place."""
+    position, velocity (n, 3), float32 or float64, updated in place. Then, as
+    `classify_cells` would on the moved particles (the reseeding's first pass, done here
+    while the particle is in registers): y wrapped or clamped `margin` inside the box
+    [lo, hi] and z clamped, in place, and cell_of (n,) int32 written, -1 for a particle
+    past the x ends."""
     n = position.shape[0]
     nx, ny, nz = w_new.shape[0], u_new.shape[1], u_new.shape[2]
     for p in prange(n):
@@ -528,6 +532,12 @@ def g2p_advect_sorted(
         position[p, 0] += dt * a
         position[p, 1] += dt * b
         position[p, 2] += dt * c
+        x = position[p, 0]
+        if x < lo[0] or x >= hi[0]:
+            cell_of[p] = -1
+            continue
+        i, j, k = _wrap_into_cell(position, p, lo, hi, y_periodic, margin, origin, h, nx, ny, nz)
+        cell_of[p] = (i * ny + j) * nz + k
 
 
 @njit(cache=True, inline="always")

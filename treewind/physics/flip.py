@@ -156,6 +156,8 @@ class FlipWind(Wind):
         self.v = np.zeros((nx, ny + 1, nz))
         self.w = np.zeros((nx, ny, nz + 1))
         self._cell_ordered = False  # the sorted layout's rows are in cell order (after a sort)
+        self._hi = self.origin + np.array(self.shape) * h  # (3,) m, the box's far corner
+        self._moved_cells = None  # (n,) int32: the sorted G2P's cells of the moved particles
         if self.sorted:
             # P2G's weighted sums and weights, (*face grid, 2) each; slab_start (nx + 1,):
             # the first particle row of each x slab of cells in the stored order
@@ -348,11 +350,10 @@ class FlipWind(Wind):
 
     def _sort_by_cell(self) -> None:
         """Put the particles in cell order (the sorted layout) and set slab_start."""
-        hi = self.origin + np.array(self.shape) * self.h
         cell_of = np.empty(self.particle_count, dtype=np.int32)
         with threads_for("sort_cells", len(cell_of)):
             classify_cells(
-                self.position, self.origin, hi, self.y_periodic, 1e-6 * self.h, self.origin,
+                self.position, self.origin, self._hi, self.y_periodic, 1e-6 * self.h, self.origin,
                 self.h, self.shape, cell_of,
             )  # fmt: skip
         self._reorder(cell_of)
@@ -410,15 +411,17 @@ class FlipWind(Wind):
         particles appended, then one counting sort of the rows by cell."""
         p, h = self.params, self.h
         cells = int(np.prod(self.shape))
-        hi = self.origin + np.array(self.shape) * h
         n = self.particle_count
-        cell_of = np.empty(n, dtype=np.int32)
+        cell_of = self._moved_cells  # the G2P's classification of the moved particles
+        self._moved_cells = None
         chunk_counts = np.empty((P2G_CHUNKS, cells), dtype=np.int64)
         with threads_for("sort_cells", n):
-            classify_cells(
-                self.position, self.origin, hi, self.y_periodic, 1e-6 * h, self.origin, h,
-                self.shape, cell_of,
-            )  # fmt: skip
+            if cell_of is None or len(cell_of) != n:
+                cell_of = np.empty(n, dtype=np.int32)
+                classify_cells(
+                    self.position, self.origin, self._hi, self.y_periodic, 1e-6 * h,
+                    self.origin, h, self.shape, cell_of,
+                )  # fmt: skip
             flat = count_cells(cell_of, chunk_counts)
         target = p.particles_per_cell
         crowded = np.flatnonzero(flat > THIN_ABOVE * target)
@@ -691,9 +694,11 @@ class FlipWind(Wind):
                 self.velocity,
             )
         elif self.sorted:
+            self._moved_cells = np.empty(self.particle_count, dtype=np.int32)
             g2p_advect_sorted(
                 self.u, self.v, self.w, *saved, self.position, self.velocity, self.origin, h,
-                self.y_periodic, self.params.flip_ratio, dt,
+                self.y_periodic, self.params.flip_ratio, dt, self.origin, self._hi, 1e-6 * h,
+                self._moved_cells,
             )  # fmt: skip
         else:
             grid_to_particles_and_advect(

@@ -52,9 +52,7 @@ class TreeBuilder:
         # radius_tip (k,) m, order and branch (k,) int64, density (k,) kg/m^3 and
         # youngs (k,) Pa (NaN: the tree's material). Leaf columns: segment (k,) int64,
         # position, axis, normal (k, 3), size (k, 2) m (length, width).
-        self._segment_blocks: dict[str, list[np.ndarray]] = {
-            name: [] for name in _SEGMENT_COLUMNS
-        }
+        self._segment_blocks: dict[str, list[np.ndarray]] = {name: [] for name in _SEGMENT_COLUMNS}
         self._leaf_blocks: dict[str, list[np.ndarray]] = {name: [] for name in _LEAF_COLUMNS}
 
     def add_segment(
