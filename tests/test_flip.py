@@ -262,3 +262,42 @@ def test_both_layouts_hold_the_free_stream(layout):
                    else "multigrid"), 40)  # fmt: skip
     assert np.abs(flip.u / U0 - 1.0).max() < 0.01
     assert np.abs(flip.divergence()).max() * flip.h / U0 < 1e-4
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_thinning_by_marks_keeps_the_particles_thin_crowded_keeps(seed):
+    """The sorted layout thins crowded cells by marking rows (`mark_thinned`) where the
+    chunked layout drops them (`thin_crowded`): with the same random numbers both must
+    keep the same particles, so that the two layouts make the same choices. Cells of 2-40
+    particles, a target of 8, some rows already leaving (-1); ties in the draws (the
+    draws rounded to 1/16) are broken by row order in both."""
+    from treewind.physics.particles import mark_thinned, thin_crowded
+
+    rng = np.random.default_rng(seed)
+    cells, target = 60, 8
+    cell_of = rng.integers(0, cells, 1500).astype(np.int32)
+    cell_of[rng.random(1500) < 0.1] = -1
+    flat = np.bincount(cell_of[cell_of >= 0], minlength=cells)
+    crowded = flat > 1.5 * target
+    assert crowded.sum() > 10
+
+    class RoundedDraws:
+        """A generator whose draws tie often (both functions call random(n) once)."""
+
+        def __init__(self, seed):
+            self.rng = np.random.default_rng(seed)
+
+        def random(self, n):
+            return np.floor(self.rng.random(n) * 16) / 16
+
+    kept_rows = np.flatnonzero(cell_of >= 0)
+    keep = thin_crowded(cell_of[kept_rows], np.flatnonzero(crowded), cells, target, RoundedDraws(7))
+    expected = cell_of.copy()
+    expected[kept_rows[~keep]] = -1
+    marked = cell_of.copy()
+    draws = RoundedDraws(7).random(int(flat[crowded].sum()))
+    mark_thinned(marked, crowded, draws, target)
+    np.testing.assert_array_equal(marked, expected)
+    after = np.bincount(marked[marked >= 0], minlength=cells)
+    np.testing.assert_array_equal(after[crowded], target)
+    np.testing.assert_array_equal(after[~crowded], flat[~crowded])

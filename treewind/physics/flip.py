@@ -51,7 +51,12 @@ from treewind.kernels.turbulence import (
 from treewind.physics.closure import ClosureParameters, SubgridClosure
 from treewind.physics.exchange import DragPoints, GridExchange, norms, sheltered_faces
 from treewind.physics.grid_forces import ground_drag, restore
-from treewind.physics.particles import ParticleStore, neighbour_means, thin_crowded
+from treewind.physics.particles import (
+    ParticleStore,
+    mark_thinned,
+    neighbour_means,
+    thin_crowded,
+)
 from treewind.physics.pressure import Projection
 from treewind.physics.turbulence import TkeParameters, advance_aeolian, inflow_tke
 from treewind.physics.wind import MeanWind, Wind, WindSample
@@ -424,11 +429,11 @@ class FlipWind(Wind):
                 )  # fmt: skip
             flat = count_cells(cell_of, chunk_counts)
         target = p.particles_per_cell
-        crowded = np.flatnonzero(flat > THIN_ABOVE * target)
-        if crowded.size:
-            kept_rows = np.flatnonzero(cell_of >= 0)
-            keep = thin_crowded(cell_of[kept_rows], crowded, cells, target, self.rng)
-            cell_of[kept_rows[~keep]] = -1
+        crowded = flat > THIN_ABOVE * target
+        if crowded.any():
+            # one draw per row of a crowded cell, as `thin_crowded` draws them
+            draws = self.rng.random(int(flat[crowded].sum()))
+            mark_thinned(cell_of, crowded, draws, target)
         # the neighbour means of the reseeding skip the rows marked -1
         new_cells = self._reseed(flat, cell_of, self.tke if p.tke is not None else None, t)
         # the kept rows and the new ones (appended after row n), in cell order

@@ -178,3 +178,37 @@ def thin_crowded(cell_of, crowded, ncells: int, target: int, rng) -> np.ndarray:
     keep = np.ones(len(cell_of), dtype=bool)
     keep[candidates[order[rank >= target]]] = False
     return keep
+
+
+@njit(cache=True)
+def mark_thinned(cell_of, crowded, draws, target):
+    """`thin_crowded` by marks, for the sorted layout: the rows of the crowded cells
+    (crowded (cells,) bool), taken in row order, get the random numbers draws (c,) in
+    turn (c: the number of such rows); each crowded cell keeps its `target` rows of the
+    smallest draws (ties: the earlier row, as np.lexsort) and the others get cell_of -1.
+    cell_of (n,) int32, rows < 0 already out, updated in place."""
+    cells = crowded.shape[0]
+    start = np.zeros(cells + 1, dtype=np.int64)
+    for r in range(cell_of.shape[0]):
+        c = cell_of[r]
+        if c >= 0 and crowded[c]:
+            start[c + 1] += 1
+    for c in range(cells):
+        start[c + 1] += start[c]
+    rows = np.empty(start[cells], dtype=np.int64)  # each crowded cell's rows, in order
+    key = np.empty(start[cells])  # and their draws
+    fill = start[:-1].copy()
+    taken = 0
+    for r in range(cell_of.shape[0]):
+        c = cell_of[r]
+        if c >= 0 and crowded[c]:
+            rows[fill[c]] = r
+            key[fill[c]] = draws[taken]
+            fill[c] += 1
+            taken += 1
+    for c in range(cells):
+        if start[c + 1] - start[c] <= target:
+            continue
+        order = np.argsort(key[start[c] : start[c + 1]], kind="mergesort")
+        for q in order[target:]:
+            cell_of[rows[start[c] + q]] = -1
