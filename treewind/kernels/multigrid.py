@@ -336,11 +336,23 @@ def _prolong(x, coarse, weight):
 
 
 @njit(cache=True)
+def _copy(source, out):
+    """out[...] = source for two (nx, ny, nz) arrays of one shape. (A loop: numba's
+    slice assignment compiles a shape check whose error message alone took 13 s of the
+    solver's compilation.)"""
+    nx, ny, nz = source.shape
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                out[i, j, k] = source[i, j, k]
+
+
+@njit(cache=True)
 def v_cycle(r0, diag, ax, ay, az, xs, rs, bottom_inverse, y_periodic, sweeps, weight):
     """xs[0] = M r0: one V-cycle from a zero guess (`sweeps` red-black sweeps down,
     black-red up; the coarsest level solved exactly)."""
     levels = len(xs)
-    rs[0][:] = r0
+    _copy(r0, rs[0])
     for lev in range(levels - 1):
         x = xs[lev]
         x[:] = 0.0
