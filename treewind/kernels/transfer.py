@@ -411,6 +411,17 @@ def _wrap_into_cell(position, p, lo, hi, y_periodic, margin, origin, h, nx, ny, 
     return i, j, k
 
 
+@njit(cache=True, inline="always")
+def _flat_cell(position, p, lo, hi, y_periodic, margin, origin, h, nx, ny, nz):
+    """Particle p's flat cell (i ny + j) nz + k after `_wrap_into_cell`, or -1 if it is
+    past the x ends of the box [lo, hi] (leaving)."""
+    x = position[p, 0]
+    if x < lo[0] or x >= hi[0]:
+        return -1
+    i, j, k = _wrap_into_cell(position, p, lo, hi, y_periodic, margin, origin, h, nx, ny, nz)
+    return (i * ny + j) * nz + k
+
+
 @njit(cache=True)
 def sort_into_cells(position, lo, hi, y_periodic, margin, origin, h, source, counts, cell_of):
     """The particles to keep and their cells, in one pass.
@@ -532,12 +543,7 @@ def g2p_advect_sorted(
         position[p, 0] += dt * a
         position[p, 1] += dt * b
         position[p, 2] += dt * c
-        x = position[p, 0]
-        if x < lo[0] or x >= hi[0]:
-            cell_of[p] = -1
-            continue
-        i, j, k = _wrap_into_cell(position, p, lo, hi, y_periodic, margin, origin, h, nx, ny, nz)
-        cell_of[p] = (i * ny + j) * nz + k
+        cell_of[p] = _flat_cell(position, p, lo, hi, y_periodic, margin, origin, h, nx, ny, nz)
 
 
 @njit(cache=True, inline="always")
@@ -661,12 +667,7 @@ def classify_cells(position, lo, hi, y_periodic, margin, origin, h, shape, cell_
     (shape: (nx, ny, nz)), or -1 for those past the x ends (leaving)."""
     nx, ny, nz = shape
     for p in prange(position.shape[0]):
-        x = position[p, 0]
-        if x < lo[0] or x >= hi[0]:
-            cell_of[p] = -1
-            continue
-        i, j, k = _wrap_into_cell(position, p, lo, hi, y_periodic, margin, origin, h, nx, ny, nz)
-        cell_of[p] = (i * ny + j) * nz + k
+        cell_of[p] = _flat_cell(position, p, lo, hi, y_periodic, margin, origin, h, nx, ny, nz)
 
 
 @njit(cache=True, parallel=True)
