@@ -351,6 +351,11 @@ class _Stem:
 class _Generator:
     def __init__(self, p: dict, seed: int, n_levels: int):
         self.p = p
+        # {"Length": 1Length, ...} for levels 0..3 (the generator asks ~7 a stem)
+        self._per_level = [
+            {name[1:]: value for name, value in p.items() if name[:1] == str(level)}
+            for level in range(4)
+        ]
         self.rng = np.random.default_rng(seed)
         self.n_levels = n_levels
         self.split_err = [0.0] * 4
@@ -370,7 +375,9 @@ class _Generator:
         self.leaf_batch: list[tuple[int, int, float, float, int]] = []
 
     def lp(self, level: int, key: str) -> float:
-        return self.p[f"{min(level, 3)}{key}"]
+        """Parameter nKey of a level (levels past 3 take level 3's), e.g. lp(1, "Length")
+        is 1Length."""
+        return self._per_level[min(level, 3)][key]
 
     def var(self, v: float) -> float:
         """A uniform random variation in [-v, v] (the paper's "+/- nXxxV")."""
@@ -409,16 +416,15 @@ class _Generator:
             self.lp(level, "CurveBack"),
             self.lp(level, "CurveV"),
         )
-        k = np.arange(res)
         if back == 0.0:
-            a = np.full(res, curve / res)
+            a = curve / res  # the same for every segment
         else:
             half = max(res / 2.0, 0.5)
-            a = np.where(k < res / 2.0, curve / half, back / half)
+            a = np.where(np.arange(res) < res / 2.0, curve / half, back / half)
         if cv >= 0:
             a = a + self.rng.uniform(-1.0, 1.0, res) * cv / res
         else:
-            a = a + abs(cv) / res  # helix approximation (see module docstring)
+            a = a + np.full(res, abs(cv) / res)  # helix approximation (module docstring)
         return np.radians(a)
 
     def _shape_points(self, stem: _Stem):
