@@ -26,6 +26,24 @@ def _times(a, b, out):
             out[r, c] = a[r, 0] * b[0, c] + a[r, 1] * b[1, c] + a[r, 2] * b[2, c]
 
 
+@njit(cache=True, fastmath=False, inline="always")
+def _about_z(a, out):
+    """out = Rz(a), (3, 3): a rotation by a radians about the local z axis."""
+    c, s = math.cos(a), math.sin(a)
+    out[0, 0], out[0, 1], out[0, 2] = c, -s, 0.0
+    out[1, 0], out[1, 1], out[1, 2] = s, c, 0.0
+    out[2, 0], out[2, 1], out[2, 2] = 0.0, 0.0, 1.0
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def _about_x(a, out):
+    """out = Rx(a), (3, 3): a rotation by a radians about the local x axis."""
+    c, s = math.cos(a), math.sin(a)
+    out[0, 0], out[0, 1], out[0, 2] = 1.0, 0.0, 0.0
+    out[1, 0], out[1, 1], out[1, 2] = 0.0, c, -s
+    out[2, 0], out[2, 1], out[2, 2] = 0.0, s, c
+
+
 @njit(cache=True, fastmath=False)
 def _rotation_about(x, y, z, a, out):
     """Rodrigues matrix of a rotation by a radians about the unit axis (x, y, z)."""
@@ -42,16 +60,10 @@ def _turn(f, twist, bend, attraction, res, rot, tmp):
     the helix twist, the curvature bend and the vertical attraction (see the module
     docstring and `unsplit_stem_frames`). rot and tmp are (3, 3) scratch."""
     if twist != 0.0:
-        c, s = math.cos(twist), math.sin(twist)
-        rot[0, 0], rot[0, 1], rot[0, 2] = c, -s, 0.0
-        rot[1, 0], rot[1, 1], rot[1, 2] = s, c, 0.0
-        rot[2, 0], rot[2, 1], rot[2, 2] = 0.0, 0.0, 1.0
+        _about_z(twist, rot)
         _times(f, rot, tmp)
         f[:, :] = tmp
-    c, s = math.cos(bend), math.sin(bend)
-    rot[0, 0], rot[0, 1], rot[0, 2] = 1.0, 0.0, 0.0
-    rot[1, 0], rot[1, 1], rot[1, 2] = 0.0, c, -s
-    rot[2, 0], rot[2, 1], rot[2, 2] = 0.0, s, c
+    _about_x(bend, rot)
     _times(f, rot, tmp)
     f[:, :] = tmp
     if attraction != 0.0:
@@ -82,20 +94,11 @@ def split_frame(frame, spread, angle):
     split, tilted by `angle` rad away from the stem axis in the direction `spread` rad
     around it [Weber & Penn 1995, section 4, "splitting"]. frame: (3, 3)."""
     rot, tmp, out = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
-    c, s = math.cos(spread), math.sin(spread)
-    rot[0, 0], rot[0, 1], rot[0, 2] = c, -s, 0.0
-    rot[1, 0], rot[1, 1], rot[1, 2] = s, c, 0.0
-    rot[2, 0], rot[2, 1], rot[2, 2] = 0.0, 0.0, 1.0
+    _about_z(spread, rot)
     _times(frame, rot, out)
-    c, s = math.cos(angle), math.sin(angle)
-    rot[0, 0], rot[0, 1], rot[0, 2] = 1.0, 0.0, 0.0
-    rot[1, 0], rot[1, 1], rot[1, 2] = 0.0, c, -s
-    rot[2, 0], rot[2, 1], rot[2, 2] = 0.0, s, c
+    _about_x(angle, rot)
     _times(out, rot, tmp)
-    c, s = math.cos(-spread), math.sin(-spread)
-    rot[0, 0], rot[0, 1], rot[0, 2] = c, -s, 0.0
-    rot[1, 0], rot[1, 1], rot[1, 2] = s, c, 0.0
-    rot[2, 0], rot[2, 1], rot[2, 2] = 0.0, 0.0, 1.0
+    _about_z(-spread, rot)
     _times(tmp, rot, out)
     return out
 

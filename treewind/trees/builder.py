@@ -54,6 +54,7 @@ class TreeBuilder:
         # position, axis, normal (k, 3), size (k, 2) m (length, width).
         self._segment_blocks: dict[str, list[np.ndarray]] = {name: [] for name in _SEGMENT_COLUMNS}
         self._leaf_blocks: dict[str, list[np.ndarray]] = {name: [] for name in _LEAF_COLUMNS}
+        self.segment_count = 0  # rows in the segment blocks
 
     def add_segment(
         self,
@@ -104,10 +105,7 @@ class TreeBuilder:
         for name, (dtype, width) in _SEGMENT_COLUMNS.items():
             block = np.asarray(columns[name], dtype=dtype)
             self._segment_blocks[name].append(block.reshape((-1, width) if width else -1))
-
-    @property
-    def segment_count(self) -> int:
-        return sum(len(block) for block in self._segment_blocks["parent"])
+        self.segment_count += len(self._segment_blocks["parent"][-1])
 
     def add_leaves(self, segment, position, axis, normal, length, width) -> None:
         """Add leaves: segment (k,) int; position, axis, normal (k, 3) world (m, unit,

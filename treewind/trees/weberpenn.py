@@ -439,12 +439,10 @@ class _Generator:
         p, lvl = self.p, stem.level
         res = int(self.lp(lvl, "CurveRes"))
         seg_splits = self.lp(lvl, "SegSplits")
-        helix = self.lp(lvl, "CurveV") < 0
-        attract = p["AttractionUp"] if lvl >= 2 else 0.0
+        twist, attract = self._turns(lvl, res)
         bends = self._curve_angles(lvl, res)
         out = []
         stack = [(0, -1, stem.frame, np.zeros(3), self._new_branch(), False, bends)]
-        twist = 2.0 * math.pi / res if helix else 0.0
         while stack:
             k, par, frame, u, bid, clone, bends = stack.pop()
             frame = segment_frame(frame, twist, float(bends[k]), attract, res)
@@ -486,6 +484,12 @@ class _Generator:
             stack.extend(reversed(items))
         return out
 
+    def _turns(self, level: int, res: int) -> tuple[float, float]:
+        """(twist, attraction) of a level's segments for `kernels.growth`: the helix
+        twist 2 pi / res of a negative nCurveV (else 0) and AttractionUp from level 2."""
+        twist = 2.0 * math.pi / res if self.lp(level, "CurveV") < 0 else 0.0
+        return twist, (self.p["AttractionUp"] if level >= 2 else 0.0)
+
     def _never_splits(self, level: int, res: int) -> bool:
         """Whether the stem about to grow has no split (no clone) at any segment.
 
@@ -525,9 +529,7 @@ class _Generator:
             bends = self._curve_angles(lvl, res)
             bid = self._new_branch()
             frames, u = np.empty((res, 3, 3)), np.empty((res, 3))
-            twist = 2.0 * math.pi / res if self.lp(lvl, "CurveV") < 0 else 0.0
-            attract = p["AttractionUp"] if lvl >= 2 else 0.0
-            unsplit_stem_frames(stem.frame, bends, twist, attract, frames, u)
+            unsplit_stem_frames(stem.frame, bends, *self._turns(lvl, res), frames, u)
             ks = np.arange(res)
             pars = ks - 1
             bids = np.full(res, bid, dtype=np.int32)
