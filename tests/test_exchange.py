@@ -173,16 +173,27 @@ def leafy_twig(model="articulated", twig="1 cm", links=8):
     return BranchDynamics(forest, model), SegmentDrag(forest, default_drag_parameters())
 
 
-def twig_run(h, steps, implicit=True, model="articulated", twig="1 cm", speed=20.0, links=8):
+def twig_run(h, steps, implicit=True, model="articulated", twig="1 cm", speed=20.0, links=8,
+             split=True):  # fmt: skip
+    """The twig's tip after `steps` steps of h s, its largest joint rate (rad/s) and the
+    most articulated steps a step was split into (split=False: never split)."""
+    import treewind.physics.branches as pb
+
     dyn, drag = leafy_twig(model, twig, links)
     wind = np.tile([speed, 0.0, 0.0], (dyn.forest.segment_count, 1))
-    largest = 0.0
-    for _ in range(steps):
-        segments = dyn.segments()
-        force, jacobian = drag.linearised(wind, segments)
-        dyn.step(force, segments.mid, h, jacobian if implicit else None)
-        largest = max(largest, float(np.abs(dyn.joint_velocity).max()))
-    return dyn.tip()[-1], largest
+    largest, cycles = 0.0, 1
+    most = pb.MAX_SUBCYCLES
+    try:
+        pb.MAX_SUBCYCLES = most if split else 1
+        for _ in range(steps):
+            segments = dyn.segments()
+            force, jacobian = drag.linearised(wind, segments)
+            cycles = max(cycles, dyn.subcycles(h))
+            dyn.step(force, segments.mid, h, jacobian if implicit else None)
+            largest = max(largest, float(np.abs(dyn.joint_velocity).max()))
+    finally:
+        pb.MAX_SUBCYCLES = most
+    return dyn.tip()[-1], largest, cycles
 
 
 @pytest.mark.parametrize("twig", list(TWIGS))
@@ -192,15 +203,19 @@ def test_leafy_twig_in_a_gale_at_one_substep_a_frame(twig):
     solution at a small step (1/4800 s for 2 s: settled at 10% damping) within 1%. The
     2 mm twig's drag is stiff (h rho C_d A U / m = 1.7): explicit drag at 1/24 s throws
     it about (tip below its base, rates ~200 rad/s), the implicit drag does not."""
-    tip, largest = twig_run(1 / 24, 10_000, twig=twig)
+    tip, largest, cycles = twig_run(1 / 24, 10_000, twig=twig)
     assert np.isfinite(tip).all() and largest < 50.0  # rad/s: no growing oscillation
-    reference, _ = twig_run(1 / 4800, 9600, implicit=False, twig=twig)
+    # the spin splits a step while the twig swings in (measured: the 1 cm twig never,
+    # the 2 mm one into 4, at its 2.5 rad/s); more would mean it swings faster
+    assert cycles <= 4
+    reference, _, _ = twig_run(1 / 4800, 9600, implicit=False, twig=twig)
     deflection, expected = np.linalg.norm(tip[:2]), np.linalg.norm(reference[:2])
     assert deflection > 1e-3  # m: the twig bends
     # 1%: the issue's band; both solve the same statics, Newmark's equilibrium is exact
     assert deflection == pytest.approx(expected, rel=0.01)
     if twig == "2 mm":
-        explicit, largest = twig_run(1 / 24, 2_000, implicit=False, twig=twig)
+        # the same steps, unsplit, with the drag explicit
+        explicit, largest, _ = twig_run(1 / 24, 2_000, implicit=False, twig=twig, split=False)
         assert largest > 50.0 or not np.isfinite(explicit).all()
 
 
@@ -213,11 +228,11 @@ def test_independent_model_takes_the_implicit_drag():
     explicitly, and a chain of its soft joints folds over in a gale, see
     test_branch_dynamics.test_independent_model_limit_in_a_gale)."""
     run = dict(model="independent", twig="2 mm", speed=10.0, links=1)
-    tip, largest = twig_run(1 / 24, 2_000, **run)
-    reference, _ = twig_run(1 / 4800, 9600, implicit=False, **run)
+    tip, largest, _ = twig_run(1 / 24, 2_000, **run)
+    reference, _, _ = twig_run(1 / 4800, 9600, implicit=False, **run)
     assert np.isfinite(tip).all() and largest < 50.0
     assert np.linalg.norm(tip[:2]) == pytest.approx(np.linalg.norm(reference[:2]), rel=0.01)
-    explicit, _ = twig_run(1 / 24, 2_000, implicit=False, **run)
+    explicit, _, _ = twig_run(1 / 24, 2_000, implicit=False, **run)
     assert abs(np.linalg.norm(explicit[:2]) / np.linalg.norm(reference[:2]) - 1) > 0.05
 
 

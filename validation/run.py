@@ -611,6 +611,8 @@ def tree_mechanics():
     drawn = dict(stiffness="drawn", damping="structural", damping_ratio=0.03,
                  gravity=GRAVITY, anchorage="spring")  # fmt: skip
     params = default_branch_parameters(**drawn)
+    # the wood alone (no weight: the buckling guard's stiffening is its own row)
+    wood_only = default_branch_parameters(**{**drawn, "gravity": 0.0})
     trees = [(f"{name} (seed {seed})", TreeSpec(kind="weberpenn", species=name,
               leaves=default_leaves(), material=default_wood(), species_wood=True,
               refine_trunk=True), seed)
@@ -631,14 +633,21 @@ def tree_mechanics():
         tree = build_tree(spec, seed)
         aspen = aspen or tree
         mech = mechanics_of(tree, params)
+        wood = mechanics_of(tree, wood_only)
         a = 2 / 3 * trunk_height(tree)
-        beam = beam_top_deflection(tree, 100.0, a, mech.root_stiffness)
-        model = model_top_deflection(tree, mech.stiffness, 100.0, a)
+        beam = beam_top_deflection(tree, 100.0, a, wood.root_stiffness)
+        model = model_top_deflection(tree, wood.stiffness, 100.0, a)
         size = f"H {height(tree):.1f} m, DBH {diameter_at_breast_height(tree):.3f} m"
         source = "Euler-Bernoulli rod of the drawn taper + root plate M/k_r (Nicoll 2006)"
         quantity = f"{label}: trunk top under 100 N at 2/3 height, model / beam ({size})"
         ratio = model / beam
         rows.append(row(quantity, ratio, "1 +- 0.05", source, abs(ratio - 1) <= 0.05))
+        trunk = tree.segment_order == 0
+        factor = float((mech.stiffness[trunk] / wood.stiffness[trunk]).max())
+        rows.append(row(f"{label}: the buckling guard's largest factor on a trunk joint"
+                        f" ({mech.stiffened} joints stiffened in all)", factor,
+                        "1 (the drawn trunk carries its crown)", "the weight's Hessian,"
+                        " kernels/buckling.py", factor <= 1.0 + 1e-9))  # fmt: skip
         low, _, _, high = bands[label.split(" ")[0]]
         sway = mech.sway_frequency
         rows.append(row(f"{label}: sway frequency, Rayleigh's static-deflection shape (Hz)",
@@ -657,6 +666,52 @@ def tree_mechanics():
         row("demo aspen: damping ratio of the release in a 5 m/s wind", windy.damping_ratio,
             "0.08 to near-critical", "Moore & Maguire 2005", 0.08 <= windy.damping_ratio <= 1.0),
     ]  # fmt: skip
+    return rows
+
+
+def preset_releases():
+    """Issue 32's frequency and damping rows for every preset and the LiDAR sapling (the
+    FAST `tree_mechanics` case has the demo aspen's): a free release from a 6 m/s push
+    into still air, and from 9 m/s into 5 m/s, with the drawn-wood mechanics; the trunk
+    top's zero crossings and log decrement."""
+    from treewind.analysis.mechanics import free_release
+    from treewind.parameters import default_branch_parameters, default_drag_parameters
+    from treewind.scene import default_leaves, default_wood
+    from treewind.trees.load import TreeSpec, build_tree
+    from treewind.units import GRAVITY
+
+    params = default_branch_parameters(stiffness="drawn", damping="structural",
+                                       damping_ratio=0.03, gravity=GRAVITY,
+                                       anchorage="spring")  # fmt: skip
+    cases = [(name, TreeSpec(kind="weberpenn", species=name, leaves=default_leaves(),
+              material=default_wood(), species_wood=True, refine_trunk=True), 0)
+             for name in ("black_tupelo", "ca_black_oak", "weeping_willow")]  # fmt: skip
+    qsm = ROOT.parent / "shared" / "ref" / "qsm" / "QSM.csv"
+    if qsm.is_file():
+        cases.append(("LiDAR sapling", TreeSpec(kind="qsm", file=qsm, leaves=default_leaves(),
+                      material=default_wood()), 0))  # fmt: skip
+    # f0 min-max of open-grown broadleaves of each one's size class [Jackson et al. 2021;
+    # VALIDATION.md]; the LiDAR sapling: the small trees' values there
+    bands = {"black_tupelo": (0.13, 0.45), "ca_black_oak": (1.02, 1.37),
+             "weeping_willow": (0.18, 0.91), "LiDAR sapling": (0.3, 1.5)}  # fmt: skip
+    rows = []
+    for label, spec, seed in cases:
+        tree = build_tree(spec, seed)
+        still = free_release(tree, params, default_drag_parameters(), seconds=12.0)
+        windy = free_release(tree, params, default_drag_parameters(), wind_speed=5.0,
+                             push_speed=9.0, seconds=12.0)  # fmt: skip
+        low, high = bands[label]
+        rows += [
+            row(f"{label}: trunk sway frequency after a free release (Hz)", still.frequency,
+                f"{low}-{high} (min-max)", "Jackson et al. 2021 data synthesis, its size"
+                " class", bool(low <= still.frequency <= high)),
+            row(f"{label}: damping ratio of the release in still air", still.damping_ratio,
+                "0.05 leafless - 0.12 in leaf", "Jackson et al. 2019; Moore & Maguire 2004",
+                bool(0.05 <= still.damping_ratio <= 0.2)),
+            row(f"{label}: damping ratio of the release in a 5 m/s wind",
+                windy.damping_ratio, "0.08 to near-critical", "Moore & Maguire 2005",
+                bool(0.08 <= windy.damping_ratio <= 1.0)),
+        ]  # fmt: skip
     return rows
 
 
@@ -725,6 +780,7 @@ SLOW = (
     demo_wake,
     stand_sheltering,
     demo_drawn_wood_moves,
+    preset_releases,
 )
 
 

@@ -10,10 +10,12 @@ and is joined to the ground). Joint coordinates of segment i:
                        segment's own frame
     joint_accel[i]     (3,) rad/s^2, the last step's joint acceleration (Newmark)
 
-Spring torque preload - k (*) theta with theta = log(q_i) (rotation vector, segment
-frame), k = (k_bend, k_bend, k_twist) and `preload` the torque that holds the rest pose's
-self-weight (zero without gravity); damper -c (*) omega. Each segment's weight m g acts
-at its centre of mass.
+Spring torque J_r(theta)^-T preload - k (*) theta with theta = log(q_i) (rotation
+vector, segment frame), k = (k_bend, k_bend, k_twist) and `preload` the generalised
+torque that holds the rest pose's self-weight (zero without gravity), so the springs
+have the potential theta.k theta/2 - preload.theta; damper -c (*) omega. Each segment's
+weight m g acts at its centre of mass; the part of its stiffness that holds a joint
+(a subtree hanging from it) is implicit like the springs'.
 
 `articulated_step` is Featherstone's articulated-body algorithm (ABA) in absolute
 (world) coordinates [Featherstone 2008, "Rigid Body Dynamics Algorithms", ch. 7], so
@@ -28,7 +30,13 @@ and stiff, heavily damped twig modes decay. Gyroscopic and Coriolis terms are ex
 damped oscillator driven by its own segment's drag torque, integrated exactly over the
 step.
 
-Spatial vectors are 6-vectors [angular; linear] about the world origin (world axes).
+Spatial vectors are 6-vectors [angular; linear] in world axes, each body's about its own
+joint's point: a child's articulated inertia and bias force are moved to its parent's
+point on the way to the root, and the parent's acceleration to the child's on the way
+back. About the world origin instead, the inertias of a long, light chain (a willow's
+whip, 20 joints of 2 to 0.6 mm) hold terms of m |x|^2 whose differences the elimination
+needs, and a joint's acceleration came out 30% wrong at a 2.6 ms step (the step then
+gained energy and blew up); about the joints it is within 1e-5 of the exact solve.
 """
 
 import numpy as np
@@ -77,9 +85,40 @@ def posed_frames(parent, rest_offset, rest_rotation, joint_rotation, base, rotat
 
 
 def scratch_arrays(m: int) -> tuple:
-    """Work space of `articulated_step` for m segments: S, v, c, IA, pA, U, Dinv, u, a."""
-    shapes = ((m, 6, 3), (m, 6), (m, 6), (m, 6, 6), (m, 6), (m, 6, 3), (m, 3, 3), (m, 3), (m, 6))
+    """Work space of `articulated_step` for m segments: S, v, c, IA, pA, U, Dinv, u, a,
+    W (each subtree's [mass, first moment of mass]), J (each joint's J_r(theta)) and T
+    (each joint's [theta, theta', theta''])."""
+    shapes = (
+        (m, 6, 3), (m, 6), (m, 6), (m, 6, 6), (m, 6), (m, 6, 3), (m, 3, 3), (m, 3), (m, 6),
+        (m, 4), (m, 3, 3), (m, 9),
+    )  # fmt: skip
     return tuple(np.empty(shape) for shape in shapes)
+
+
+@njit(cache=True)
+def _shift_inertia_to_parent(Ia, o0, o1, o2, IP, Rx, T):
+    """IP (6, 6) += X^T Ia X: a spatial inertia about a child's point moved to its
+    parent's, o = b_child - b_parent, X = [[1, 0], [-O, 1]] (O = [o]x, motion from the
+    parent's point to the child's). With Ia = [[A, B], [E, C]]:
+    X^T Ia X = [[A - B O + O E - O C O, B + O C], [E - C O, C]]. Rx, T: (3, 3) scratch."""
+    Rx[0, 0], Rx[0, 1], Rx[0, 2] = 0.0, -o2, o1
+    Rx[1, 0], Rx[1, 1], Rx[1, 2] = o2, 0.0, -o0
+    Rx[2, 0], Rx[2, 1], Rx[2, 2] = -o1, o0, 0.0
+    for r in range(3):
+        for s in range(3):
+            # T = E - C O (the bottom-left block)
+            T[r, s] = Ia[3 + r, s] - (
+                Ia[3 + r, 3] * Rx[0, s] + Ia[3 + r, 4] * Rx[1, s] + Ia[3 + r, 5] * Rx[2, s]
+            )
+    for r in range(3):
+        for s in range(3):
+            bo = Ia[r, 3] * Rx[0, s] + Ia[r, 4] * Rx[1, s] + Ia[r, 5] * Rx[2, s]  # (B O)
+            ot = Rx[r, 0] * T[0, s] + Rx[r, 1] * T[1, s] + Rx[r, 2] * T[2, s]  # O (E - C O)
+            oc = Rx[r, 0] * Ia[3, 3 + s] + Rx[r, 1] * Ia[4, 3 + s] + Rx[r, 2] * Ia[5, 3 + s]
+            IP[r, s] += Ia[r, s] - bo + ot
+            IP[r, 3 + s] += Ia[r, 3 + s] + oc
+            IP[3 + r, s] += T[r, s]
+            IP[3 + r, 3 + s] += Ia[3 + r, 3 + s]
 
 
 @njit(cache=True)
@@ -152,6 +191,9 @@ def _tree_step(
     Dinv,
     u,
     a,
+    W,
+    J,
+    T,
 ):
     """One Newmark step of the ABA over segments first..last-1 (one tree, one root).
 
@@ -160,7 +202,7 @@ def _tree_step(
     (a_p = J a the point's acceleration, J = [-[x]x  I] from the spatial acceleration
     [alpha; a_O]), so (h/2) J^T C J joins the body's spatial inertia and
     (h/2) J^T C J a_old its bias force. The old spatial accelerations are rebuilt from
-    the joint accelerations of the state (a_i = a_parent + S_i qdd_i, without the
+    the joint accelerations of the state (a_i = X_i a_parent + S_i qdd_i, without the
     velocity-product terms), so a resumed run takes the same steps. S (m,6,3), v, c, pA,
     a (m,6), IA (m,6,6), U (m,6,3), Dinv (m,3,3), u (m,3) are scratch. base_load (6,) is
     written: the load the tree puts on the ground at its root, [moment about the root's
@@ -175,6 +217,12 @@ def _tree_step(
     UD = np.empty((6, 3))
     vj = np.empty(6)
     tmp6 = np.empty(6)
+    Jri = np.empty((3, 3))
+    Cq = np.empty((3, 3))
+    Gq = np.empty((3, 3))
+    Dq = np.empty((3, 3))
+    th = np.empty(3)
+    wd = np.empty(3)
     # --- pass 1, root to leaves: velocities, bias accelerations, body inertias --------
     for i in range(first, last):
         qr = rotation[i]
@@ -190,12 +238,8 @@ def _tree_step(
         R[2, 2] = 1 - 2 * (x * x + y * y)
         px, py, pz = base[i, 0], base[i, 1], base[i, 2]
         for col in range(3):
-            r0, r1, r2 = R[0, col], R[1, col], R[2, col]
-            S[i, 0, col], S[i, 1, col], S[i, 2, col] = r0, r1, r2
-            # [p]x R column: p x r
-            S[i, 3, col] = py * r2 - pz * r1
-            S[i, 4, col] = pz * r0 - px * r2
-            S[i, 5, col] = px * r1 - py * r0
+            S[i, 0, col], S[i, 1, col], S[i, 2, col] = R[0, col], R[1, col], R[2, col]
+            S[i, 3, col], S[i, 4, col], S[i, 5, col] = 0.0, 0.0, 0.0  # about its own point
         for row in range(6):
             vj[row] = (
                 S[i, row, 0] * joint_velocity[i, 0]
@@ -203,19 +247,55 @@ def _tree_step(
                 + S[i, row, 2] * joint_velocity[i, 2]
             )
         p = parent[i]
-        for row in range(6):
-            v[i, row] = vj[row] + (v[p, row] if p >= 0 else 0.0)
+        o0 = o1 = o2 = 0.0
+        if p >= 0:
+            # the parent's motion at this joint's point: [w; v_p + w x (b_i - b_p)]
+            o0, o1, o2 = px - base[p, 0], py - base[p, 1], pz - base[p, 2]
+            t0, t1, t2 = kq.cross_parts(v[p, 0], v[p, 1], v[p, 2], o0, o1, o2)
+            v[i, 0], v[i, 1], v[i, 2] = v[p, 0] + vj[0], v[p, 1] + vj[1], v[p, 2] + vj[2]
+            v[i, 3], v[i, 4], v[i, 5] = (
+                v[p, 3] + t0 + vj[3],
+                v[p, 4] + t1 + vj[4],
+                v[p, 5] + t2 + vj[5],
+            )
+        else:
+            for row in range(6):
+                v[i, row] = vj[row]
         # c = v x_m vj
         wx, wy, wz, ux, uy, uz = v[i, 0], v[i, 1], v[i, 2], v[i, 3], v[i, 4], v[i, 5]
         c[i, 0], c[i, 1], c[i, 2] = kq.cross_parts(wx, wy, wz, vj[0], vj[1], vj[2])
         a0, a1, a2 = kq.cross_parts(wx, wy, wz, vj[3], vj[4], vj[5])
         b0, b1, b2 = kq.cross_parts(ux, uy, uz, vj[0], vj[1], vj[2])
         c[i, 3], c[i, 4], c[i, 5] = a0 + b0, a1 + b1, a2 + b2
-        # spatial inertia about the origin: COM at xc, rotational inertia Ic (world)
+        # the joint in its rotation vector theta = log q: omega = J_r theta', so
+        # theta' = J_r^-1 omega, theta'' = J_r^-1 (alpha - J_r' theta'), and the joint's
+        # motion S J_r theta' adds R J_r' theta' to the bias acceleration
+        jr = joint_rotation[i]
+        th[0], th[1], th[2] = kq.log_parts(jr[0], jr[1], jr[2], jr[3])
+        kq.right_jacobian(th, J[i], Jri)
+        for d in range(3):
+            wd[d] = (
+                Jri[d, 0] * joint_velocity[i, 0]
+                + Jri[d, 1] * joint_velocity[i, 1]
+                + Jri[d, 2] * joint_velocity[i, 2]
+            )
+        r0, r1, r2 = kq.right_jacobian_rate_parts(th[0], th[1], th[2], wd[0], wd[1], wd[2])
+        e0 = joint_accel[i, 0] - r0
+        e1 = joint_accel[i, 1] - r1
+        e2 = joint_accel[i, 2] - r2
+        for d in range(3):
+            T[i, d] = th[d]
+            T[i, 3 + d] = wd[d]
+            T[i, 6 + d] = Jri[d, 0] * e0 + Jri[d, 1] * e1 + Jri[d, 2] * e2
+        c[i, 0] += R[0, 0] * r0 + R[0, 1] * r1 + R[0, 2] * r2
+        c[i, 1] += R[1, 0] * r0 + R[1, 1] * r1 + R[1, 2] * r2
+        c[i, 2] += R[2, 0] * r0 + R[2, 1] * r1 + R[2, 2] * r2
+        # spatial inertia about the joint's point: COM at xc from it, rotational
+        # inertia Ic (world axes)
         cl = com_local[i]
-        xc0 = px + R[0, 0] * cl[0] + R[0, 1] * cl[1] + R[0, 2] * cl[2]
-        xc1 = py + R[1, 0] * cl[0] + R[1, 1] * cl[1] + R[1, 2] * cl[2]
-        xc2 = pz + R[2, 0] * cl[0] + R[2, 1] * cl[1] + R[2, 2] * cl[2]
+        xc0 = R[0, 0] * cl[0] + R[0, 1] * cl[1] + R[0, 2] * cl[2]
+        xc1 = R[1, 0] * cl[0] + R[1, 1] * cl[1] + R[1, 2] * cl[2]
+        xc2 = R[2, 0] * cl[0] + R[2, 1] * cl[1] + R[2, 2] * cl[2]
         il = inertia_local[i]
         for r_ in range(3):
             for s_ in range(3):
@@ -228,6 +308,7 @@ def _tree_step(
         X[1, 0], X[1, 1], X[1, 2] = xc2, 0.0, -xc0
         X[2, 0], X[2, 1], X[2, 2] = -xc1, xc0, 0.0
         mi = mass[i]
+        W[i, 0], W[i, 1], W[i, 2], W[i, 3] = mi, mi * (px + xc0), mi * (py + xc1), mi * (pz + xc2)
         for r_ in range(3):
             for s_ in range(3):
                 xxT = X[r_, 0] * X[s_, 0] + X[r_, 1] * X[s_, 1] + X[r_, 2] * X[s_, 2]
@@ -244,7 +325,7 @@ def _tree_step(
         f0, f1, f2 = kq.cross_parts(wx, wy, wz, tmp6[0], tmp6[1], tmp6[2])
         g0, g1, g2 = kq.cross_parts(ux, uy, uz, tmp6[3], tmp6[4], tmp6[5])
         h0, h1, h2 = kq.cross_parts(wx, wy, wz, tmp6[3], tmp6[4], tmp6[5])
-        fp0, fp1, fp2 = force_point[i, 0], force_point[i, 1], force_point[i, 2]
+        fp0, fp1, fp2 = force_point[i, 0] - px, force_point[i, 1] - py, force_point[i, 2] - pz
         F0, F1, F2 = force[i, 0], force[i, 1], force[i, 2]
         n0, n1, n2 = kq.cross_parts(fp0, fp1, fp2, F0, F1, F2)
         # self-weight m g at the COM: the external force [xc x m g; m g]
@@ -259,10 +340,17 @@ def _tree_step(
         # --- the implicit drag: old spatial acceleration, then (h/2) J^T C J ---
         for row in range(6):
             a[i, row] = (
-                (a[p, row] if p >= 0 else 0.0)
-                + S[i, row, 0] * joint_accel[i, 0]
+                S[i, row, 0] * joint_accel[i, 0]
                 + S[i, row, 1] * joint_accel[i, 1]
                 + S[i, row, 2] * joint_accel[i, 2]
+            )
+        if p >= 0:
+            t0, t1, t2 = kq.cross_parts(a[p, 0], a[p, 1], a[p, 2], o0, o1, o2)
+            a[i, 0], a[i, 1], a[i, 2] = a[i, 0] + a[p, 0], a[i, 1] + a[p, 1], a[i, 2] + a[p, 2]
+            a[i, 3], a[i, 4], a[i, 5] = (
+                a[i, 3] + a[p, 3] + t0,
+                a[i, 4] + a[p, 4] + t1,
+                a[i, 5] + a[p, 5] + t2,
             )
         C = drag_jacobian[i]
         if C[0, 0] + C[1, 1] + C[2, 2] > 0.0:
@@ -277,8 +365,14 @@ def _tree_step(
                     pA[i, r_] += rot * a[i, r_]
     # --- pass 2, leaves to root: articulated inertias, Newmark-implicit joints --------
     for i in range(last - 1, first - 1, -1):
-        jr = joint_rotation[i]
-        theta = kq.log_parts(jr[0], jr[1], jr[2], jr[3])
+        # the articulated inertia is symmetric; kept so against rounding, whose skew part
+        # the elimination amplifies about 4x per joint down a light chain (1e-16 became
+        # 5% at the root of a 27-joint willow whip)
+        for row in range(6):
+            for col in range(row + 1, 6):
+                mean = 0.5 * (IA[i, row, col] + IA[i, col, row])
+                IA[i, row, col] = mean
+                IA[i, col, row] = mean
         for row in range(6):
             for col in range(3):
                 acc = 0.0
@@ -291,24 +385,90 @@ def _tree_step(
                 for k in range(6):
                     acc += S[i, k, r_] * U[i, k, s_]
                 D[r_, s_] = acc
+        for r_ in range(3):
+            for s_ in range(r_ + 1, 3):
+                mean = 0.5 * (D[r_, s_] + D[s_, r_])
+                D[r_, s_] = mean
+                D[s_, r_] = mean
+        weighted = gravity[0] != 0.0 or gravity[1] != 0.0 or gravity[2] != 0.0
+        if weighted:
+            # the weight's stiffness about each axis e_d of this joint, its subtree
+            # turning rigidly: K_dd = M (g.r - (g.e_d)(e_d.r)), r the subtree's COM from
+            # the joint (d^2 V/d phi^2 of V = -M g.x_c, at the current pose), taken at
+            # the end of the step like the springs' (Newmark): a weight lagged by the
+            # step pumps energy into a hanging branch (a negative damping K h/2)
+            mw = W[i, 0]
+            r0 = W[i, 1] / mw - base[i, 0]
+            r1 = W[i, 2] / mw - base[i, 1]
+            r2 = W[i, 3] / mw - base[i, 2]
+            gr = gravity[0] * r0 + gravity[1] * r1 + gravity[2] * r2
+            for d in range(3):
+                ge = gravity[0] * S[i, 0, d] + gravity[1] * S[i, 1, d] + gravity[2] * S[i, 2, d]
+                er = S[i, 0, d] * r0 + S[i, 1, d] * r1 + S[i, 2, d] * r2
+                X[d, 0], X[d, 1] = ge, er
+            for d in range(3):
+                Ic[d, d] = mw * (gr - X[d, 0] * X[d, 1])
+        # --- Newmark in theta: the springs' potential theta.K theta/2 - P.theta is
+        # quadratic there, so its tangent K is exact and symmetric at any rotation (in
+        # omega it is J_r^-T K J_r^-1 plus a skew part that, taken from the step's start,
+        # pumps energy into a joint turned far; a whip in a 9 m/s wind blew up) ---
+        Jr = J[i]
         for d in range(3):
             kk, cc = stiffness[i, d], damping[i, d]
             # a joint whose frequency with the inertia it moves here (its subtree
-            # articulated, D) the step does not resolve, omega h > critical_above, is
-            # damped critically: it follows its load instead of ringing unresolved
+            # articulated, D) the step does not resolve, omega h > critical_above,
+            # follows its load instead of ringing unresolved: damped at least critically
+            # and so that it relaxes within the step (c >= k h; critical damping alone
+            # lets a near-massless twig's twist spin at tau / c, thousands of rad/s,
+            # which the explicit velocity products cannot carry)
             if critical_above > 0.0 and kk * h * h > critical_above**2 * D[d, d]:
-                cc = max(cc, 2.0 * np.sqrt(kk * D[d, d]))
-            D[d, d] += 0.5 * h * cc + 0.25 * h * h * kk
-            wd_, al = joint_velocity[i, d], joint_accel[i, d]
-            tau = (
-                preload[i, d]
-                - kk * (theta[d] + h * wd_ + 0.25 * h * h * al)
-                - cc * (wd_ + 0.5 * h * al)
-            )
+                cc = max(cc, max(2.0 * np.sqrt(kk * D[d, d]), kk * h))
+            wd[d] = cc
+            # only where the weight holds the joint (K_dd > 0: a hanging subtree): a
+            # weight that pulls it over is lagged instead, which damps, and cannot take
+            # D~ to zero when a gust turns a branch past its balance
+            th[d] = max(Ic[d, d], 0.0) if weighted else 0.0
+        # the damper (per axis in omega) and the weight's stiffness in theta:
+        # Jr^T diag Jr; the joint's inertia Jr^T D Jr
+        for r_ in range(3):
+            for s_ in range(3):
+                acc_c = 0.0
+                acc_g = 0.0
+                acc_d = 0.0
+                for k in range(3):
+                    acc_c += Jr[k, r_] * wd[k] * Jr[k, s_]
+                    acc_g += Jr[k, r_] * th[k] * Jr[k, s_]
+                    dj = D[k, 0] * Jr[0, s_] + D[k, 1] * Jr[1, s_] + D[k, 2] * Jr[2, s_]
+                    acc_d += Jr[k, r_] * dj
+                Cq[r_, s_], Gq[r_, s_], Dq[r_, s_] = acc_c, acc_g, acc_d
+        for r_ in range(3):
+            for s_ in range(3):
+                sym_d = 0.5 * (Dq[r_, s_] + Dq[s_, r_])
+                D[r_, s_] = sym_d + 0.5 * h * Cq[r_, s_] + 0.25 * h * h * Gq[r_, s_]
+            D[r_, r_] += 0.25 * h * h * stiffness[i, r_]
+        # the generalised force on theta: preload - K theta_{n+1} - C' theta'_{n+1}
+        # - G (theta_{n+1} - theta_n), less the bias force J_r^T S^T pA
+        for d in range(3):
             acc = 0.0
             for k in range(6):
                 acc += S[i, k, d] * pA[i, k]
-            u[i, d] = tau - acc
+            vj[d] = acc
+        for d in range(3):
+            td, tdd = T[i, 3 + d], T[i, 6 + d]
+            q_d = preload[i, d] - stiffness[i, d] * (T[i, d] + h * td + 0.25 * h * h * tdd)
+            for k in range(3):
+                tk, tkk = T[i, 3 + k], T[i, 6 + k]
+                q_d -= Cq[d, k] * (tk + 0.5 * h * tkk) + Gq[d, k] * (h * tk + 0.25 * h * h * tkk)
+                q_d -= Jr[k, d] * vj[k]
+            u[i, d] = q_d
+        # the motion subspace in theta: U = IA S J_r
+        for row in range(6):
+            u0, u1, u2 = U[i, row, 0], U[i, row, 1], U[i, row, 2]
+            for col in range(3):
+                UD[row, col] = u0 * Jr[0, col] + u1 * Jr[1, col] + u2 * Jr[2, col]
+        for row in range(6):
+            for col in range(3):
+                U[i, row, col] = UD[row, col]
         # inverse of the symmetric 3x3 D by cofactors
         c00 = D[1, 1] * D[2, 2] - D[1, 2] * D[2, 1]
         c01 = D[1, 2] * D[2, 0] - D[1, 0] * D[2, 2]
@@ -347,16 +507,41 @@ def _tree_step(
                 )
                 for col in range(6):
                     acc += IA[i, row, col] * c[i, col]
-                pA[p, row] += acc
-                for col in range(6):
-                    IA[p, row, col] += IA[i, row, col]
+                tmp6[row] = acc
+            # to the parent's point, o = b_i - b_p: a force [n; f] becomes [n + o x f; f],
+            # an inertia X^T Ia X with X = [[1, 0], [-[o]x, 1]] (motion from p to i)
+            o0 = base[i, 0] - base[p, 0]
+            o1 = base[i, 1] - base[p, 1]
+            o2 = base[i, 2] - base[p, 2]
+            t0, t1, t2 = kq.cross_parts(o0, o1, o2, tmp6[3], tmp6[4], tmp6[5])
+            pA[p, 0] += tmp6[0] + t0
+            pA[p, 1] += tmp6[1] + t1
+            pA[p, 2] += tmp6[2] + t2
+            pA[p, 3] += tmp6[3]
+            pA[p, 4] += tmp6[4]
+            pA[p, 5] += tmp6[5]
+            _shift_inertia_to_parent(IA[i], o0, o1, o2, IA[p], X, D)
+            for k in range(4):
+                W[p, k] += W[i, k]
     # --- pass 3, root to leaves: accelerations, Newmark update ------------------------
     qdd = np.empty(3)
     old6 = np.empty(6)
     for i in range(first, last):
         p = parent[i]
         for row in range(6):
-            tmp6[row] = c[i, row] + (a[p, row] if p >= 0 else 0.0)  # the ground is still
+            tmp6[row] = c[i, row]  # the ground is still
+        if p >= 0:
+            # the parent's acceleration at this joint's point
+            t0, t1, t2 = kq.cross_parts(
+                a[p, 0], a[p, 1], a[p, 2],
+                base[i, 0] - base[p, 0], base[i, 1] - base[p, 1], base[i, 2] - base[p, 2],
+            )  # fmt: skip
+            tmp6[0] += a[p, 0]
+            tmp6[1] += a[p, 1]
+            tmp6[2] += a[p, 2]
+            tmp6[3] += a[p, 3] + t0
+            tmp6[4] += a[p, 4] + t1
+            tmp6[5] += a[p, 5] + t2
         for d in range(3):
             acc = u[i, d]
             for k in range(6):
@@ -364,13 +549,18 @@ def _tree_step(
             vj[d] = acc
         for d in range(3):
             qdd[d] = Dinv[i, d, 0] * vj[0] + Dinv[i, d, 1] * vj[1] + Dinv[i, d, 2] * vj[2]
+        Jr = J[i]
+        for d in range(3):
+            wd[d] = Jr[d, 0] * qdd[0] + Jr[d, 1] * qdd[1] + Jr[d, 2] * qdd[2]  # J_r theta''
         for row in range(6):
             old6[row] = a[i, row]
             a[i, row] = (
-                tmp6[row] + S[i, row, 0] * qdd[0] + S[i, row, 1] * qdd[1] + S[i, row, 2] * qdd[2]
+                tmp6[row] + S[i, row, 0] * wd[0] + S[i, row, 1] * wd[1] + S[i, row, 2] * wd[2]
             )
         # the drag the step used: F0 - (h/2) C (J a_old + J a_new)
-        x0, x1, x2 = force_point[i, 0], force_point[i, 1], force_point[i, 2]
+        x0 = force_point[i, 0] - base[i, 0]
+        x1 = force_point[i, 1] - base[i, 1]
+        x2 = force_point[i, 2] - base[i, 2]
         s0, s1, s2 = kq.cross_parts(
             old6[0] + a[i, 0], old6[1] + a[i, 1], old6[2] + a[i, 2], x0, x1, x2
         )
@@ -388,24 +578,44 @@ def _tree_step(
                 for col in range(6):
                     acc += IA[i, row, col] * a[i, col]
                 tmp6[row] = acc
-            m0, m1, m2 = kq.cross_parts(
-                base[i, 0], base[i, 1], base[i, 2], tmp6[3], tmp6[4], tmp6[5]
-            )
-            base_load[0] = -(tmp6[0] - m0)
-            base_load[1] = -(tmp6[1] - m1)
-            base_load[2] = -(tmp6[2] - m2)
+            base_load[0] = -tmp6[0]  # already about the root's base
+            base_load[1] = -tmp6[1]
+            base_load[2] = -tmp6[2]
             base_load[3] = -tmp6[3]
             base_load[4] = -tmp6[4]
             base_load[5] = -tmp6[5]
+        # --- Newmark's update in theta, then back to the state's omega and alpha ---
         for d in range(3):
-            w_old = joint_velocity[i, d]
-            w_new = w_old + 0.5 * h * (joint_accel[i, d] + qdd[d])
-            joint_velocity[i, d] = w_new
-            joint_accel[i, d] = qdd[d]
-            old6[d] = 0.5 * h * (w_old + w_new)  # the joint's rotation vector over the step
-        ew, ex, ey, ez = kq.exp_parts(old6[0], old6[1], old6[2])
+            td, tdd = T[i, 3 + d], T[i, 6 + d]
+            th[d] = T[i, d] + h * td + 0.25 * h * h * (tdd + qdd[d])
+            vj[d] = td + 0.5 * h * (tdd + qdd[d])  # theta'
         jr = joint_rotation[i]
-        jr[0], jr[1], jr[2], jr[3] = kq.multiply_parts(jr[0], jr[1], jr[2], jr[3], ew, ex, ey, ez)
+        jr[0], jr[1], jr[2], jr[3] = kq.exp_parts(th[0], th[1], th[2])
+        kq.right_jacobian(th, Cq, Jri)
+        r0, r1, r2 = kq.right_jacobian_rate_parts(th[0], th[1], th[2], vj[0], vj[1], vj[2])
+        rate = (r0, r1, r2)
+        for d in range(3):
+            joint_velocity[i, d] = Cq[d, 0] * vj[0] + Cq[d, 1] * vj[1] + Cq[d, 2] * vj[2]
+            joint_accel[i, d] = Cq[d, 0] * qdd[0] + Cq[d, 1] * qdd[1] + Cq[d, 2] * qdd[2] + rate[d]
+
+
+@njit(cache=True, parallel=True)
+def tree_spin(tree_first, parent, rotation, joint_velocity, spin, out):
+    """The fastest absolute angular speed in each tree, out (t,) rad/s: the sum of the
+    world-frame joint rates from the root, spin (m, 3) scratch (written). The articulated
+    step's velocity products (Coriolis, gyroscopic) are explicit, so its step must keep
+    this times h small (`BranchDynamics.step` subcycles by it)."""
+    for j in prange(tree_first.shape[0] - 1):
+        fastest = 0.0
+        for i in range(tree_first[j], tree_first[j + 1]):
+            q, w = rotation[i], joint_velocity[i]
+            r0, r1, r2 = kq.rotate_parts(q[0], q[1], q[2], q[3], w[0], w[1], w[2])
+            p = parent[i]
+            if p >= 0:
+                r0, r1, r2 = r0 + spin[p, 0], r1 + spin[p, 1], r2 + spin[p, 2]
+            spin[i, 0], spin[i, 1], spin[i, 2] = r0, r1, r2
+            fastest = max(fastest, np.sqrt(r0 * r0 + r1 * r1 + r2 * r2))
+        out[j] = fastest
 
 
 @njit(cache=True, parallel=True)
@@ -444,6 +654,9 @@ def articulated_step(
     Dinv,
     u,
     a,
+    W,
+    J,
+    T,
 ):
     """Advance every tree by h seconds (ABA + Newmark joints); trees run in parallel.
 
@@ -514,6 +727,9 @@ def articulated_step(
             Dinv,
             u,
             a,
+            W,
+            J,
+            T,
         )
         _pose_segments(
             tree_first[j], tree_first[j + 1], parent, rest_offset, rest_rotation,

@@ -109,6 +109,67 @@ def log_parts(w, x, y, z):
 
 
 @njit(cache=True, inline="always")
+def _jacobian_coefficients(t2):
+    """a = (1 - cos t)/t^2, b = (t - sin t)/t^3, a'/t, b'/t and
+    beta = 1/t^2 - (1 + cos t)/(2 t sin t) of the rotation vector's right Jacobian, from
+    t^2 = |theta|^2 (their series below t = 0.05, where the closed forms cancel)."""
+    if t2 < 0.0025:
+        a = 0.5 - t2 / 24.0 + t2 * t2 / 720.0
+        b = 1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0
+        da = -1.0 / 12.0 + t2 / 180.0 - t2 * t2 / 6720.0
+        db = -1.0 / 60.0 + t2 / 1260.0 - t2 * t2 / 60480.0
+        beta = 1.0 / 12.0 + t2 / 720.0 + t2 * t2 / 30240.0
+    else:
+        t = np.sqrt(t2)
+        s, c = np.sin(t), np.cos(t)
+        a = (1.0 - c) / t2
+        b = (t - s) / (t2 * t)
+        da = (t * s - 2.0 * (1.0 - c)) / (t2 * t2)
+        db = ((1.0 - c) * t - 3.0 * (t - s)) / (t2 * t2 * t)
+        beta = 1.0 / t2 - (1.0 + c) / (2.0 * t * s)
+    return a, b, da, db, beta
+
+
+@njit(cache=True)
+def right_jacobian(theta, Jr, Jri):
+    """The right Jacobian J_r(theta) (3, 3) of the rotation vector theta (3,) and its
+    inverse: a rotation advanced on the right, exp(theta) [omega]x = d exp(theta)/dt, has
+    omega = J_r theta' [e.g. Chirikjian 2012, "Stochastic Models, Information Theory,
+    and Lie Groups" II, ch. 10]: J_r = 1 - a [theta]x + b [theta]x^2,
+    J_r^-1 = 1 + [theta]x / 2 + beta [theta]x^2. Jr, Jri: (3, 3), written."""
+    t0, t1, t2 = theta[0], theta[1], theta[2]
+    a, b, _, _, beta = _jacobian_coefficients(t0 * t0 + t1 * t1 + t2 * t2)
+    # [theta]x and [theta]x^2 = theta theta^T - |theta|^2 1
+    n2 = t0 * t0 + t1 * t1 + t2 * t2
+    K = ((0.0, -t2, t1), (t2, 0.0, -t0), (-t1, t0, 0.0))
+    th = (t0, t1, t2)
+    for r in range(3):
+        for c in range(3):
+            k2 = th[r] * th[c] - (n2 if r == c else 0.0)
+            one = 1.0 if r == c else 0.0
+            Jr[r, c] = one - a * K[r][c] + b * k2
+            Jri[r, c] = one + 0.5 * K[r][c] + beta * k2
+
+
+@njit(cache=True, inline="always")
+def right_jacobian_rate_parts(t0, t1, t2, d0, d1, d2):
+    """(dJ_r/dt) theta' for the rotation vector theta (t0, t1, t2) moving at theta'
+    (d0, d1, d2): -(a'/t)(theta.theta') theta x theta' + (b'/t)(theta.theta')
+    theta x (theta x theta') + b theta' x (theta x theta') (J_r as in
+    `right_jacobian`; the terms with theta' x theta' vanish). Second order in theta'."""
+    a, b, da, db, _ = _jacobian_coefficients(t0 * t0 + t1 * t1 + t2 * t2)
+    dot = t0 * d0 + t1 * d1 + t2 * d2
+    c0, c1, c2 = cross_parts(t0, t1, t2, d0, d1, d2)
+    e0, e1, e2 = cross_parts(t0, t1, t2, c0, c1, c2)
+    f0, f1, f2 = cross_parts(d0, d1, d2, c0, c1, c2)
+    return (
+        -da * dot * c0 + db * dot * e0 + b * f0,
+        -da * dot * c1 + db * dot * e1 + b * f1,
+        -da * dot * c2 + db * dot * e2 + b * f2,
+    )
+
+
+@njit(cache=True, inline="always")
 def exp_parts(v0, v1, v2):
     """`exp` from components: the same arithmetic, so the same bits."""
     angle = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)

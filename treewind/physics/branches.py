@@ -41,7 +41,9 @@ from treewind.kernels.branches import (
     posed_frames,
     scratch_arrays,
     segment_axes,
+    tree_spin,
 )
+from treewind.kernels.buckling import guard_buckling
 from treewind.kernels.kinematics import accumulate_from_root, accumulate_subtree
 from treewind.kernels.threads import threads_for
 from treewind.state import BranchState, Stand, TreeModel
@@ -420,6 +422,12 @@ def root_spring(tree: TreeModel, params: BranchParameters) -> float:
 #: damping): a period of 2 pi steps
 RESOLVED_STEP = 1.0
 
+#: rad a segment may turn in one articulated step (its absolute angular speed times the
+#: step), above which the step is split (`BranchDynamics.subcycles`)
+SPIN_PER_STEP = 0.1
+#: the most articulated steps one branch step is split into
+MAX_SUBCYCLES = 16
+
 #: A joint whose spring is weaker than this many times its weight's pull (the negative
 #: gravity stiffness of a crown above it) is stiffened to it: the tree cannot buckle.
 BUCKLING_MARGIN = 2.0
@@ -451,10 +459,24 @@ def tree_mechanics(tree: TreeModel, params: BranchParameters) -> TreeMechanics:
     k_r = root_spring(tree, params)
     stiffness = with_root_spring(stiffness, tree, k_r)
     loads = joint_loads(tree, mass, com, inertia, params.gravity)
-    # --- the weight must not buckle a joint: k >= BUCKLING_MARGIN x its pull ---
-    pull = np.maximum(-loads.gravity_stiffness, 0.0)
-    weak = stiffness < BUCKLING_MARGIN * pull
-    stiffness = np.where(weak, BUCKLING_MARGIN * pull, stiffness)
+    # --- the weight must not buckle the tree: each joint's spring >= BUCKLING_MARGIN x
+    # the pull of its weight with its subtree free to fold (`kernels.buckling`) ---
+    stiffened = np.zeros(tree.segment_count, dtype=bool)
+    if params.gravity > 0.0:
+        pose = rest_pose(tree)
+        axes = np.stack(
+            [
+                quat.rotate(pose.rotation, np.broadcast_to(e, (tree.segment_count, 3)))
+                for e in np.eye(3)
+            ],
+            axis=2,
+        )
+        x = pose.base + quat.rotate(pose.rotation, com)
+        stiffness = np.ascontiguousarray(stiffness)
+        stiffened, _ = guard_buckling(
+            tree.segment_parent.astype(np.int64), np.ascontiguousarray(axes), pose.base,
+            mass, x, np.array([0.0, 0.0, -params.gravity]), stiffness, BUCKLING_MARGIN,
+        )  # fmt: skip
     # the lowest mode with the weight's stiffness (a hanging branch swings as a pendulum,
     # a crown above its joint softens it; diagonal, per joint): zero without gravity
     effective = stiffness + loads.gravity_stiffness
@@ -483,7 +505,7 @@ def tree_mechanics(tree: TreeModel, params: BranchParameters) -> TreeMechanics:
         loads.inertia,
         arm2,
         k_r,
-        int(weak.any(axis=1).sum()),
+        int(stiffened.sum()),
         f1,
         sway,
     )
@@ -575,6 +597,8 @@ class BranchDynamics:
         self._torque = np.zeros((m, 3))
         self._no_jacobian = np.zeros((m, 3, 3))
         self._scratch = scratch_arrays(m) if model == "articulated" else None
+        self._spin = np.zeros((m, 3))
+        self._spins = np.zeros(forest.tree_count)
         self.update_pose()
 
     @property
@@ -634,6 +658,23 @@ class BranchDynamics:
         """(m, 3) m, world tip of each segment."""
         return self.base + self.axis() * self.forest.length[:, None]
 
+    def subcycles(self, dt: float) -> int:
+        """Articulated steps the next dt takes: enough that the fastest segment turns by
+        at most `SPIN_PER_STEP` rad a step, at most `MAX_SUBCYCLES`. The velocity products
+        (Coriolis, gyroscopic) are explicit: the weeping willow's whips, with its weight,
+        in a 9 m/s wind ran away at 0.5 rad a step (at 96 and 24 steps/s) and at 0.2 (at
+        24 steps/s), and held at 0.1 (test_articulated_step)."""
+        if self.model != "articulated":
+            return 1
+        f = self.forest
+        tree_spin(
+            f.tree_first, f.parent, self.rotation, self.joint_velocity, self._spin, self._spins
+        )
+        fastest = float(self._spins.max()) if len(self._spins) else 0.0
+        if not np.isfinite(fastest):
+            return 1
+        return int(min(MAX_SUBCYCLES, max(1, np.ceil(fastest * dt / SPIN_PER_STEP))))
+
     def step(
         self,
         force: np.ndarray,
@@ -661,35 +702,48 @@ class BranchDynamics:
         if self.model == "articulated":
             # the trees are the parallel blocks: a single tree has nothing to share
             trees_work = f.segment_count if f.tree_count > 1 else 0
-            with threads_for("articulated", trees_work):
-                articulated_step(
-                    f.tree_first,
-                    f.parent,
-                    f.rest_offset,
-                    f.rest_rotation,
-                    f.mass,
-                    f.com_local,
-                    f.inertia_local,
-                    f.stiffness,
-                    f.damping,
-                    self.joint_rotation,
-                    self.joint_velocity,
-                    self.joint_accel,
-                    force,
-                    force_point,
-                    drag_jacobian,
-                    applied,
-                    self._torque,
-                    f.gravity,
-                    f.preload,
-                    f.rotational_arm2,
-                    RESOLVED_STEP if f.structural_damping else 0.0,
-                    float(dt),
-                    self.base,
-                    self.rotation,
-                    self.base_load,
-                    *self._scratch,
-                )
+            cycles = self.subcycles(dt)
+            h = float(dt) / cycles
+            total = np.zeros_like(force) if cycles > 1 else None
+            cycle_force = force
+            for _ in range(cycles):
+                out = applied if total is None else np.empty_like(force)
+                with threads_for("articulated", trees_work):
+                    articulated_step(
+                        f.tree_first,
+                        f.parent,
+                        f.rest_offset,
+                        f.rest_rotation,
+                        f.mass,
+                        f.com_local,
+                        f.inertia_local,
+                        f.stiffness,
+                        f.damping,
+                        self.joint_rotation,
+                        self.joint_velocity,
+                        self.joint_accel,
+                        cycle_force,
+                        force_point,
+                        drag_jacobian,
+                        out,
+                        self._torque,
+                        f.gravity,
+                        f.preload,
+                        f.rotational_arm2,
+                        RESOLVED_STEP if f.structural_damping else 0.0,
+                        h,
+                        self.base,
+                        self.rotation,
+                        self.base_load,
+                        *self._scratch,
+                    )
+                if total is not None:
+                    # the drag's linear model carries over: the next cycle starts from the
+                    # force this one ended with, F0 - C (v' - v0)
+                    total += out
+                    cycle_force = out
+            if total is not None:
+                applied = total / cycles
         else:
             self._independent_base_load(force, force_point)
             with threads_for("independent", f.segment_count):

@@ -1,0 +1,216 @@
+"""The articulated step's numerics: the exact joint-space solve on a light chain, the
+weight's stiffness and the buckling guard, a weeping willow under its weight and in a
+gale (issue 32's runaways).
+
+The reference of the first test is the textbook one: the joint-space mass matrix
+M = sum_b (m_b J_v^T J_v + J_w^T I_b J_w) of the bodies' Jacobians, and Newmark's average
+acceleration rule, (M + h^2/4 K) a = -K h v from rest with joint rates v [Newmark 1959;
+Featherstone 2008, ch. 6-7 for the articulated-body algorithm that solves the same
+system in O(n)].
+"""
+
+import numpy as np
+import pytest
+
+from treewind import quaternion as quat
+from treewind.kernels.buckling import guard_buckling
+from treewind.parameters import default_branch_parameters, default_drag_parameters
+from treewind.physics.branches import BranchDynamics, build_forest
+from treewind.physics.drag import SegmentDrag
+from treewind.scene import default_leaves, default_wood
+from treewind.state import Stand
+from treewind.trees.builder import TreeBuilder
+from treewind.trees.load import TreeSpec, build_tree
+from treewind.trees.reference import MATERIAL
+from treewind.units import GRAVITY
+
+
+def stand_of(tree):
+    return Stand(trees=[tree], position=np.zeros((1, 3)), rotation=np.zeros(1))
+
+
+def whip(links: int = 27, length: float = 0.27):
+    """A willow's whip: links of `length` m rising at 45 degrees and curving over to hang
+    straight down, radius tapering from 18 to 0.6 mm (the Weber-Penn willow's level-1
+    branches, whose first link is ~100x the last one's mass)."""
+    builder = TreeBuilder("whip")
+    angle = np.radians(45.0 - 135.0 * np.arange(links) / (links - 1))
+    radius = 0.018 * (0.6 / 18.0) ** (np.arange(links + 1) / links)
+    base = np.zeros(3)
+    for k in range(links):
+        d = np.array([np.cos(angle[k]), 0.15 * np.sin(3.0 * k / links), np.sin(angle[k])])
+        tip = base + length * d / np.linalg.norm(d)
+        builder.add_segment(k - 1, base, tip, radius[k], radius[k + 1])
+        base = tip
+    return builder.finalize(MATERIAL)
+
+
+def joint_space_mass(dyn: BranchDynamics) -> np.ndarray:
+    """(3m, 3m) kg m^2: the joint-space mass matrix at the current pose."""
+    f = dyn.forest
+    m = f.segment_count
+    axes = np.stack([quat.rotate(dyn.rotation, np.broadcast_to(e, (m, 3))) for e in np.eye(3)], 2)
+    com = dyn.base + quat.rotate(dyn.rotation, f.com_local)
+    mass = np.zeros((3 * m, 3 * m))
+    for b in range(m):
+        jw, jv = np.zeros((3, 3 * m)), np.zeros((3, 3 * m))
+        j = b
+        while j >= 0:
+            for d in range(3):
+                jw[:, 3 * j + d] = axes[j][:, d]
+                jv[:, 3 * j + d] = np.cross(axes[j][:, d], com[b] - dyn.base[j])
+            j = f.parent[j]
+        inertia = axes[b] @ np.diag(f.inertia_local[b]) @ axes[b].T
+        mass += f.mass[b] * jv.T @ jv + jw.T @ inertia @ jw
+    return mass
+
+
+@pytest.mark.parametrize("h", [1 / 384, 1 / 96])
+def test_the_step_solves_the_exact_joint_space_system_on_a_whip(h):
+    """One step from rest with small random joint rates (so the velocity products are
+    ~1e-12 of the springs') against the dense solve: within 1e-7 of the largest
+    acceleration (measured 1e-8; the dense solve itself is good to ~1e-9, cond(M) ~ 1e7).
+    About the world origin and without keeping the articulated inertias symmetric the
+    same step was 30-100% wrong at 2.6 ms: the elimination multiplied the skew part of
+    their rounding by ~4 a joint."""
+    params = default_branch_parameters(damping="first_mode", damping_ratio=0.0, gravity=0.0,
+                                       anchorage="clamped", stiffness="drawn")  # fmt: skip
+    dyn = BranchDynamics(build_forest(stand_of(whip()), params), "articulated")
+    m = dyn.forest.segment_count
+    rates = 1e-6 * np.random.default_rng(0).normal(size=3 * m)
+    mass = joint_space_mass(dyn)
+    stiffness = np.diag(dyn.forest.stiffness.ravel())
+    expected = np.linalg.solve(mass + h * h / 4 * stiffness, -stiffness @ (h * rates))
+    dyn.joint_velocity[:] = rates.reshape(m, 3)
+    dyn.step(np.zeros((m, 3)), dyn.base.copy(), h)
+    error = np.abs(dyn.joint_accel.ravel() - expected).max()
+    assert error <= 1e-7 * np.abs(expected).max()
+
+
+def small_tree():
+    """Seven links of a branched tree at random angles, heavy for their springs."""
+    rng = np.random.default_rng(3)
+    parent = [-1, 0, 1, 1, 2, 4, 3]
+    builder = TreeBuilder("bush")
+    tips = []
+    for p in parent:
+        base = np.zeros(3) if p < 0 else tips[p]
+        d = rng.normal(size=3)
+        d[2] = abs(d[2]) + 0.5
+        tip = base + rng.uniform(0.4, 1.0) * d / np.linalg.norm(d)
+        builder.add_segment(p, base, tip, 0.02, 0.018)
+        tips.append(tip)
+    return builder.finalize(MATERIAL)
+
+
+def weight_potential_hessian(tree, mass, com, stiffness, step=1e-4):
+    """The Hessian of sum theta.K theta/2 + sum m g z over the joints' rotation vectors
+    (each joint R = R_parent E exp(theta)), by central differences."""
+    from treewind.kernels.quaternion import exp_parts
+
+    m = tree.segment_count
+    offset, rest = tree.segment_rest_offset, tree.segment_rest_rotation
+
+    def potential(flat):
+        theta = flat.reshape(m, 3)
+        rotation, base = np.empty((m, 4)), np.empty((m, 3))
+        for i in range(m):
+            local = quat.multiply(rest[i], np.array(exp_parts(*theta[i])))
+            p = tree.segment_parent[i]
+            rotation[i] = local if p < 0 else quat.multiply(rotation[p], local)
+            base[i] = offset[i] if p < 0 else base[p] + quat.rotate(rotation[p], offset[i])
+        x = base + quat.rotate(rotation, com)
+        return 0.5 * np.sum(stiffness * theta**2) + GRAVITY * np.sum(mass * x[:, 2])
+
+    n = 3 * m
+    hessian = np.empty((n, n))
+    for a in range(n):
+        for c in range(n):
+            ea, ec = np.zeros(n), np.zeros(n)
+            ea[a], ec[c] = step, step
+            hessian[a, c] = (
+                potential(ea + ec) - potential(ea - ec) - potential(ec - ea) + potential(-ea - ec)
+            ) / (4 * step * step)
+    return hessian
+
+
+def test_the_buckling_guard_factors_the_weights_stiffness_exactly():
+    """`guard_buckling`'s condensed joint stiffnesses D_k are the pivots of the potential's
+    Hessian: sum log|det D_k| = log|det H| and the signs agree, on a bush whose weight
+    buckles it (H has negative eigenvalues); guarded at a margin of 2, its Hessian is
+    positive definite."""
+    from treewind.physics.branches import _segment_dynamics
+    from treewind.trees.measures import rest_pose
+
+    tree = small_tree()
+    mass, com, _ = _segment_dynamics(tree, 0.0)
+    mass = mass * 40.0  # heavy enough to buckle on its own springs
+    stiffness = np.column_stack([np.full(7, 40.0), np.full(7, 40.0), np.full(7, 15.0)])
+    pose = rest_pose(tree)
+    axes = np.stack([quat.rotate(pose.rotation, np.broadcast_to(e, (7, 3))) for e in np.eye(3)], 2)
+    x = pose.base + quat.rotate(pose.rotation, com)
+    g = np.array([0.0, 0.0, -GRAVITY])
+    parent = tree.segment_parent.astype(np.int64)
+    hessian = weight_potential_hessian(tree, mass, com, stiffness)
+    assert np.linalg.eigvalsh(hessian).min() < 0.0  # the bush buckles unguarded
+    k = stiffness.copy()
+    stiffened, condensed = guard_buckling(parent, np.ascontiguousarray(axes), pose.base, mass, x, g,
+                                          k, 0.0)  # fmt: skip
+    assert not stiffened.any()
+    sign, logdet = np.linalg.slogdet(hessian)
+    pivots = [np.linalg.slogdet(d) for d in condensed]
+    assert np.prod([p[0] for p in pivots]) == sign
+    # 5e-5: the differences' own spread (log|det H| moves by 1.2e-5 between steps of
+    # 5e-5 and 2e-4 rad: the round-off of V ~ 1e3 J over step^2)
+    assert sum(p[1] for p in pivots) == pytest.approx(logdet, abs=5e-5)
+    stiffened, _ = guard_buckling(parent, np.ascontiguousarray(axes), pose.base, mass, x, g, k, 2.0)
+    assert stiffened.any()
+    assert np.linalg.eigvalsh(weight_potential_hessian(tree, mass, com, k)).min() > 0.0
+
+
+DRAWN = dict(stiffness="drawn", damping="structural", damping_ratio=0.03, gravity=GRAVITY,
+             anchorage="spring")  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def willow():
+    spec = TreeSpec(kind="weberpenn", species="weeping_willow", leaves=default_leaves(),
+                    material=default_wood(), species_wood=True, refine_trunk=True)  # fmt: skip
+    tree = build_tree(spec, 0)
+    forest = build_forest(stand_of(tree), default_branch_parameters(**DRAWN))
+    return tree, forest
+
+
+def test_the_weeping_willow_stands_still_under_its_weight(willow):
+    """4 s at rest with its weight at 1/96 s steps: every joint within 1e-6 rad of the
+    drawn pose. Before the guard factored the weight's stiffness with the subtrees free
+    (issue 32), a chain of its upright shoots passed the per-joint test and buckled
+    from round-off after 3 s (3.5 m at a twig's tip)."""
+    _, forest = willow
+    dyn = BranchDynamics(forest, "articulated")
+    m = forest.segment_count
+    for _ in range(384):
+        dyn.step(np.zeros((m, 3)), dyn.base.copy(), 1 / 96)
+    angle = 2 * np.arccos(np.clip(np.abs(dyn.joint_rotation[:, 0]), 0, 1))
+    assert angle.max() < 1e-6
+
+
+def test_the_weeping_willow_in_a_gale_at_one_step_a_frame(willow):
+    """9 m/s (ramped over 0.5 s) with its weight, 24 steps/s, 4 s: its whips flail but
+    stay bounded (joint rates measured up to 32 rad/s; the steps split 7x on average,
+    16 at most). Before the joints were integrated in
+    their rotation vectors, the steps split by the segments' spin and the articulated
+    inertias kept symmetric, this ran away within 2 s (thousands of rad/s)."""
+    _, forest = willow
+    dyn = BranchDynamics(forest, "articulated")
+    drag = SegmentDrag(forest, default_drag_parameters())
+    wind = np.zeros((forest.segment_count, 3))
+    h, largest = 1 / 24, 0.0
+    for s in range(96):
+        wind[:, 0] = 9.0 * min(1.0, (s + 1) * h / 0.5)
+        segments = dyn.segments()
+        force, jacobian = drag.linearised(wind, segments)
+        dyn.step(force, segments.mid, h, jacobian)
+        largest = max(largest, float(np.abs(dyn.joint_velocity).max()))
+    assert np.isfinite(dyn.joint_rotation).all()
+    assert largest < 100.0
