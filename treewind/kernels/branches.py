@@ -217,6 +217,8 @@ def _tree_step(
     UD = np.empty((6, 3))
     vj = np.empty(6)
     tmp6 = np.empty(6)
+    # the joint in theta: J_r^-1, then its damper, the weight's stiffness and its inertia
+    # as seen by theta (3, 3 each); th, wd: 3-vector scratch (theta, rates, per-axis terms)
     Jri = np.empty((3, 3))
     Cq = np.empty((3, 3))
     Gq = np.empty((3, 3))
