@@ -225,17 +225,19 @@ def demo_tree_frequency():
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 3.8))
     ax.semilogy(freq[1:], spectrum[1:], label="trunk top after a trunk kick")
-    ax.axvspan(0.09, 0.27, color="0.85", label="Jackson et al. 2019")
+    ax.axvspan(0.42, 0.79, color="0.85", label="Jackson et al. 2021, quartiles of its size")
     ax.axvline(lowest, ls="--", label=f"lowest mode (inverse iteration) {lowest:.2f} Hz")
     ax.set_xlim(0, 6)
     ax.set_xlabel("f (Hz)")
     ax.set_ylabel("trunk-top displacement spectrum")
     ax.legend(fontsize=8)
     plot = _save(fig, "demo_tree_sway.png")
-    band_text = "0.09-0.27 Hz (broadleaf trees 12-56 m)"
+    # the field band of its size class [VALIDATION.md, Trees: open-grown broadleaves of
+    # 11.8 m / DBH 0.265 m]; the earlier 0.09-0.27 Hz was for 12-56 m trees (issue 32)
+    band_text = "0.42-0.79 Hz (quartiles; open-grown broadleaves 11.8 m, DBH 0.265 m)"
     return [
         row(f"demo aspen ({tall:.1f} m): trunk sway frequency (free vibration), Hz", f_sway,
-            band_text, "Jackson et al. 2019", 0.09 <= f_sway <= 0.27, plot),
+            band_text, "Jackson et al. 2021 data synthesis", 0.42 <= f_sway <= 0.79, plot),
         row("demo aspen: lowest mode, inverse iteration (sets the damping) / free release",
             lowest / f_release, "1 +- 0.03", "the model's own free vibration",
             abs(lowest / f_release - 1) <= 0.03, plot),

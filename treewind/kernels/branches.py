@@ -366,6 +366,7 @@ def _tree_step(
                     IA[i, r_, r_] += rot
                     pA[i, r_] += rot * a[i, r_]
     # --- pass 2, leaves to root: articulated inertias, Newmark-implicit joints --------
+    weighted = gravity[0] != 0.0 or gravity[1] != 0.0 or gravity[2] != 0.0
     for i in range(last - 1, first - 1, -1):
         # the articulated inertia is symmetric; kept so against rounding, whose skew part
         # the elimination amplifies about 4x per joint down a light chain (1e-16 became
@@ -392,7 +393,6 @@ def _tree_step(
                 mean = 0.5 * (D[r_, s_] + D[s_, r_])
                 D[r_, s_] = mean
                 D[s_, r_] = mean
-        weighted = gravity[0] != 0.0 or gravity[1] != 0.0 or gravity[2] != 0.0
         if weighted:
             # the weight's stiffness about each axis e_d of this joint, its subtree
             # turning rigidly: K_dd = M (g.r - (g.e_d)(e_d.r)), r the subtree's COM from

@@ -73,6 +73,7 @@ def guard_buckling(parent, axes, base, mass, com, gravity, stiffness, margin):
     U = np.empty((6, 3))
     D = np.empty((3, 3))
     Dinv = np.empty((3, 3))
+    Kn = np.empty((3, 3))  # -K^-1/2 sym(Xi^T G Xi) K^-1/2
     for i in range(m - 1, -1, -1):
         # --- this segment's own weight: G += [[-[g]x [m x]x, m [g]x], [0, 0]] ---
         X0, X1, X2 = mass[i] * com[i, 0], mass[i] * com[i, 1], mass[i] * com[i, 2]
@@ -109,8 +110,8 @@ def guard_buckling(parent, axes, base, mass, com, gravity, stiffness, margin):
         # share of bending), so that D >= K (1 - 1/margin)
         for d in range(3):
             for e in range(3):
-                Dinv[d, e] = -D[d, e] / np.sqrt(stiffness[i, d] * stiffness[i, e])
-        pull = -_symmetric_min_eigenvalue(-Dinv)
+                Kn[d, e] = -D[d, e] / np.sqrt(stiffness[i, d] * stiffness[i, e])
+        pull = -_symmetric_min_eigenvalue(-Kn)
         if margin * pull > 1.0:
             for d in range(3):
                 stiffness[i, d] *= margin * pull
