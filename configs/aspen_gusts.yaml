@@ -1,7 +1,7 @@
 # The demo's quaking aspen with its drawn-wood mechanics (as aspen_drawn_wood.yaml) in a
 # prescribed 8 m/s wind that carries gusts: a Mann box of surface-layer turbulence
-# (Mann 1994; IEC 61400-1 Annex C) moving past the tree with the mean wind (issue 33,
-# step 1; the coupled FLIP wind does not take the inflow yet). The box resolves gusts
+# (Mann 1994; IEC 61400-1 Annex C) moving past the tree with the mean wind (issue 33;
+# `demo_gusts.yaml` is the same tree in the coupled FLIP wind). The box resolves gusts
 # down to about two of its 0.5 m cells; the spectral noise is off, because at 8 m/s the
 # box already carries its band.
 #   treewind simulate configs/aspen_gusts.yaml

@@ -236,3 +236,19 @@ def test_one_step_makes_paths_sampled_differently_comparable(tmp_path):
     assert common[0] / common[1] == pytest.approx(1.0, rel=0.1)
     refused = CliRunner().invoke(cli, ["analyze", fine, "--step", "0", "-o", str(tmp_path / "x")])
     assert refused.exit_code != 0 and "--step 0" in refused.output
+
+
+def test_stem_spectrum_measures_slope_and_variance_share():
+    """`analysis.stem`'s measures on a spectrum of known form, P = f^-3 above 0.2 Hz
+    (flat below): the least-squares log-log slope is -3 to round-off, and the share of
+    variance below f is the integral's (trapezoid weights of the grid: 1e-3)."""
+    from treewind.analysis.stem import StemSpectrum
+
+    f = np.linspace(0.0, 12.0, 1201)
+    p = np.where(f > 0.2, np.maximum(f, 1e-9) ** -3.0, 0.2**-3.0)
+    s = StemSpectrum(f, p, p, 0.6, 1.0)
+    assert s.slope(0.3, 2.4) == pytest.approx(-3.0, abs=1e-9)
+    exact_below = 0.2 * 0.2**-3 + 0.5 * (0.2**-2 - 1.0)  # int_0^1 of P
+    exact_total = 0.2 * 0.2**-3 + 0.5 * (0.2**-2 - 12.0**-2)
+    assert s.variance_below(1.0) == pytest.approx(exact_below / exact_total, abs=1e-3)
+    assert s.peak() == pytest.approx(0.01)  # flat below 0.2 Hz: the first bin after 0

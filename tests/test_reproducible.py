@@ -173,7 +173,13 @@ INFLOW = PRESCRIBED.replace(
     "  prescribed_tke: 0.5\n", "  prescribed_tke: 0.5\n  inflow: {{model: mann}}\n"
 ).replace("noise: {{size: 64}}\n", "noise: {{size: 64}}\ndomain: {{size: [8, 4, 6], cell: 0.5}}\n")
 
-CONFIGS = {"prescribed": PRESCRIBED, "flip": FLIP, "inflow": INFLOW}
+#: the FLIP run in a turbulent inflow, with the LES closure (its default there): the
+#: inflow face and the entering particles sample the box made again on resume
+FLIP_INFLOW = FLIP.replace(
+    "  event: [{{t: 0, speed: 8}}]\n", "  event: [{{t: 0, speed: 8}}]\n  inflow: {{model: mann}}\n"
+)
+
+CONFIGS = {"prescribed": PRESCRIBED, "flip": FLIP, "inflow": INFLOW, "flip_inflow": FLIP_INFLOW}
 FRAMES = 6
 
 
@@ -203,7 +209,7 @@ def assert_same_run(a: Path, b: Path, extra=()) -> None:
         assert np.array_equal(x[key], y[key]), key
 
 
-@pytest.mark.parametrize("kind", ["prescribed", "flip", "inflow"])
+@pytest.mark.parametrize("kind", ["prescribed", "flip", "inflow", "flip_inflow"])
 def test_a_run_is_the_same_bits_twice_on_one_and_two_threads_and_resumed(kind, tmp_path):
     first, second, single, resumed = (tmp_path / n for n in ("first", "second", "one", "resumed"))
     on_threads(2, simulate, kind, first)

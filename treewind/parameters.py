@@ -136,6 +136,7 @@ def flip_parameters(config: TreewindConfig, tke: TkeParameters | None, seed: int
         tke=tke,
         seed=seed,
         closure=closure_parameters(config.turbulence) if w.eddy_viscosity else None,
+        closure_model=config.turbulence.closure or "rans",
     )
 
 
@@ -195,13 +196,18 @@ def inflow_box(config: TreewindConfig) -> InflowBox | None:
         return None
     cell = inflow.cell or d.cell
     lx, ly, lz = d.size
+    flip = w.model == "flip"
     n2, n3 = fft_size(ly / cell), fft_size(lz / cell)
+    if flip:  # the FLIP box's own cells across (periodic) and up (ground to lid)
+        n2, n3 = max(2, round(ly / cell)), max(2, round(lz / cell))
     n1 = fft_size(max(INFLOW_LENGTH, 4.0 * lx) / cell)
-    if n1 * n2 * n3 > MAX_INFLOW_CELLS:
-        n1 = max(8, fft_size_below(MAX_INFLOW_CELLS / (n2 * n3)))
+    made = n2 * n3 * (2 if flip else 1)  # the walls' box is made twice as tall
+    if n1 * made > MAX_INFLOW_CELLS:
+        n1 = max(8, fft_size_below(MAX_INFLOW_CELLS / made))
     intensity = inflow.intensity
     if intensity is None:
         intensity = SIGMA_U_PER_USTAR * friction_velocity(profile(w.profile), 1.0)
     reference = getattr(w.profile, "reference_height", 10.0)
     length = inflow.length_scale or iec_length_scale(reference)
-    return InflowBox((n1, n2, n3), cell, length, inflow.gamma, intensity)
+    grid_cell = d.cell if flip else None
+    return InflowBox((n1, n2, n3), cell, length, inflow.gamma, intensity, grid_cell, flip)

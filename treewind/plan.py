@@ -376,4 +376,6 @@ def _noise_text(sim) -> str:
         )
     low, high = sim.noise_band
     share = "the sub-grid share of k" if sim.noise_cell is not None else "all of k"
+    if c.wind.model == "flip" and c.turbulence.closure == "les":
+        share = "the LES closure's sub-grid e"
     return f"{low:.2f}-{high:.2f} Hz, {c.noise.sampling} sampling, carrying {share}"

@@ -122,7 +122,10 @@ class Simulation:
         self.arboreal = None
         if has_budget:
             self.arboreal = ArborealTke(m, tke_parameters(tc), tc.arboreal_decay_exponent)
-        self.steps = self._plan_substeps(mean.peak_speed(), has_budget)
+        peak = mean.peak_speed()
+        if (box := inflow_box(config)) is not None:  # four standard deviations of its gusts
+            peak *= 1.0 + 4.0 * box.intensity
+        self.steps = self._plan_substeps(peak, has_budget)
         self.dt = 1.0 / (self.fps * self.steps.substeps)
 
     def _noise(self, texture_seed, sampler_seed, has_budget: bool, build: bool = True) -> None:
@@ -137,8 +140,11 @@ class Simulation:
         self.noise_alpha = tc.alpha if tc.enabled and band is not None else 0.0
         if self.noise_alpha == 0.0:
             return
-        #: the noise carries the sub-grid share of k (FLIP with the budget) or all of it
-        self.noise_cell = c.domain.cell if has_budget and c.wind.model == "flip" else None
+        #: the noise carries the sub-grid share of k (FLIP with the RANS budget) or all of
+        #: it (the LES closure's e is the sub-grid energy itself; the prescribed wind's k)
+        rans = c.turbulence.closure != "les"
+        flip = c.wind.model == "flip"
+        self.noise_cell = c.domain.cell if has_budget and flip and rans else None
         if not build:
             return
         seed = int(texture_seed.generate_state(1)[0])
@@ -156,16 +162,16 @@ class Simulation:
         wind with the segments' drag points; `mean`: the event's mean wind
         (`parameters.mean_wind`)."""
         c = self.config
+        box = inflow_box(c)
+        inflow = TurbulentInflow(box, mean, inflow_seed) if box is not None else None
         if c.wind.model == "prescribed":
-            box = inflow_box(c)
-            inflow = TurbulentInflow(box, mean, inflow_seed) if box is not None else None
             tke = c.wind.prescribed_tke if c.turbulence.enabled else None
             return PrescribedWind(mean, tke, inflow)
         points = DragPoints(self.forest.length, c.domain.cell)
         tke = tke_parameters(c.turbulence) if c.turbulence.enabled else None
         params = flip_parameters(c, tke, flip_seed)
         two_way = bool(c.coupling.two_way)
-        return FlipWind(params, mean, points, self.drag, two_way, self.clock)
+        return FlipWind(params, mean, points, self.drag, two_way, self.clock, inflow=inflow)
 
     def _plan_substeps(self, peak: float, has_budget: bool):
         """Substeps for the branches' stiffness, and FLIP steps for its CFL number;

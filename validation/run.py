@@ -770,6 +770,79 @@ def demo_drawn_wood_moves():
     return rows
 
 
+def turbulent_empty_box():
+    """Issue 33's "Empty box, turbulent inflow, 60 s" (validation/turbulent_box.py)."""
+    from scipy.signal import welch
+    from turbulent_box import kaimal_u, turbulent_box
+
+    r = turbulent_box(duration=60.0)
+    ustar, grid, box, e = r["ustar"], r["grid"], r["box"], r["e"]
+    resolved = (grid - grid.mean(axis=0)).std(axis=0)  # (Z, 3)
+    total = np.sqrt(resolved**2 + (2.0 / 3.0) * e.mean(axis=0)[:, None])
+    inflow = (box - box.mean(axis=0)).std(axis=0)
+    src = "Panofsky & Dutton 1984 (VALIDATION.md: 2.3-2.55 / 1.9-2.1 / 1.25)"
+    rows = []
+    for c, (name, target) in enumerate((("u", 2.4), ("v", 1.9), ("w", 1.25))):
+        value = float(np.median(total[:, c]) / ustar)
+        rows.append(row(f"empty box, turbulent inflow, 60 s, 4-12 m at the demo tree:"
+                        f" sigma_{name}/u* (resolved + sub-grid, median over heights)", value,
+                        f"{target} +- 20%", src, abs(value / target - 1.0) <= 0.2))  # fmt: skip
+    for c, name in enumerate("uvw"):
+        kept = float(np.median(resolved[:, c] / inflow[:, c]))
+        rows.append(row(f"empty box, turbulent inflow: resolved sigma_{name} at the tree /"
+                        " the inflow box's there (median over heights)", kept, ">= 0.8",
+                        "issue 33", kept >= 0.8))  # fmt: skip
+    mean_error = float(np.max(np.abs(grid[:, :, 0].mean(axis=0) / r["log"] - 1.0)))
+    rows.append(row("empty box, turbulent inflow: largest |mean u / log law - 1|, 4-12 m",
+                    mean_error, "<= 0.10", "issue 33", mean_error <= 0.10))  # fmt: skip
+    uniform = np.arange(r["time"][0], r["time"][-1], 1.0 / 24.0)
+    u10 = np.interp(uniform, r["time"], grid[:, 3, 0])
+    f, spectrum = welch(u10, fs=24.0, nperseg=24 * 16, detrend="constant")
+    band = (f >= 0.1) & (f <= 2.0)
+    ratio = spectrum[band] / kaimal_u(f[band], 10.0, 8.0, ustar)
+    worst = float(ratio.min())
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    ax.loglog(f[1:], spectrum[1:], label="treewind, u at 10 m (resolved)")
+    ax.loglog(f[1:], kaimal_u(f[1:], 10.0, 8.0, ustar), "k--", label="Kaimal et al. 1972")
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("S_u ((m/s)^2/Hz)")
+    ax.legend(fontsize=8)
+    plot = _save(fig, "turbulent_box_spectrum.png")
+    rows.append(row("empty box, turbulent inflow: u spectrum at 10 m / Kaimal's, smallest"
+                    " ratio over 0.1-2 Hz", worst, ">= 0.5 (within a factor 2)",
+                    "Kaimal et al. 1972", worst >= 0.5 and ratio.max() <= 2.0, plot))  # fmt: skip
+    return rows
+
+
+def demo_gusts_stem_motion():
+    """Issue 33's "Stem motion of the demo tree at 8 m/s": configs/demo_gusts.yaml (the
+    coupled FLIP wind in the turbulent inflow, drawn-wood mechanics), 20 s, the first
+    4 s left out: the trunk top's displacement spectrum and the base moment's
+    [Jackson et al. 2021; VALIDATION.md "Measured stem motion"]."""
+    from treewind.analysis.stem import stem_spectra
+
+    run_dir = _simulated("demo_gusts", {"output.gltf.enabled": False,
+                                        "output.usd.enabled": False})  # fmt: skip
+    s = stem_spectra(run_dir)[0]
+    f0, peak = s.first_frequency, s.peak()
+    below = s.variance_below(2.0 * f0)
+    slope = s.slope(1.5 * peak, 4.0 * f0)
+    moment = s.slope(1.5 * s.peak("moment"), 4.0 * f0, "moment")
+    src = "Jackson et al. 2021 (1-hour records of 160 trees)"
+    return [
+        row(f"demo_gusts (coupled, 8 m/s): trunk-top sway s.d. (mm; f0 {f0:.2f} Hz)",
+            s.sway_std * 1e3, "> 2 mm (the steady RANS wind of the last release)",
+            "issue 33", s.sway_std > 0.002),
+        row("demo_gusts: trunk-top displacement variance below 2 f0", below, ">= 0.80", src,
+            below >= 0.8),
+        row(f"demo_gusts: displacement spectrum's log-log slope, 1.5x its {peak:.2f} Hz peak"
+            " to 4 f0", slope, "-3.1 to -2.3", src, -3.1 <= slope <= -2.3),
+        row("demo_gusts: base moment spectrum's slope, 1.5x its peak to 4 f0", moment,
+            "-3.3 +- 1", src, abs(moment + 3.3) <= 1.0),
+    ]  # fmt: skip
+
+
 FAST = (
     noise_spectrum,
     k_epsilon_decay,
@@ -787,6 +860,8 @@ SLOW = (
     stand_sheltering,
     demo_drawn_wood_moves,
     preset_releases,
+    turbulent_empty_box,
+    demo_gusts_stem_motion,
 )
 
 

@@ -51,6 +51,11 @@ class TreewindConfig(StrictModel):
             self.coupling.two_way = self.wind.model == "flip"
         if self.noise.fps is None:
             self.noise.fps = self.time.fps
+        turbulent = self.wind.inflow.model != "none" and self.wind.model == "flip"
+        if self.turbulence.closure is None:
+            self.turbulence.closure = "les" if turbulent else "rans"
+        if self.wind.flip_ratio is None:
+            self.wind.flip_ratio = 0.99 if turbulent else 0.95
         return self
 
 
@@ -64,7 +69,8 @@ def event_peak_speed(config: TreewindConfig) -> float:
 def noise_band(config: TreewindConfig) -> tuple[float, float] | None:
     """The run's noise band (Hz): (noise.min_freq, noise.max_freq) when set; by default,
     with the FLIP wind, from the grid's cutoff U / (2 cell) at the event's peak speed
-    (the noise carries only what the grid cannot, issue 19; `event_peak_speed`), and
+    (the noise carries only what the grid cannot, issue 19; `event_peak_speed`; U / (4
+    cell) with a turbulent inflow, whose box keeps wavelengths of four cells up), and
     None when that cutoff
     leaves no frequency of the texture below max_freq (the grid holds the whole band:
     no noise); with a prescribed wind from the standalone edge."""
@@ -74,6 +80,10 @@ def noise_band(config: TreewindConfig) -> tuple[float, float] | None:
     if config.wind.model != "flip":
         return STANDALONE_MIN_FREQ, n.max_freq
     cutoff = event_peak_speed(config) / (2.0 * config.domain.cell)
+    if config.wind.inflow.model != "none":
+        # the turbulent inflow's box keeps wavelengths of four cells and more
+        # (`physics.mann`, grid_cell): the noise carries the rest, from U / (4 cell)
+        cutoff = event_peak_speed(config) / (4.0 * config.domain.cell)
     if cutoff >= n.max_freq or noise_problems(n, n.fps, cutoff):
         return None
     return cutoff, n.max_freq
@@ -103,6 +113,25 @@ def combination_problems(config: TreewindConfig) -> list[tuple[tuple, str]]:
                 " wind.direction: 0 and turn the trees (trees[].rotation) instead",
             )
         )
+    if config.wind.model == "flip" and config.turbulence.closure == "les":
+        if not config.turbulence.enabled:
+            problems.append(
+                (
+                    ("turbulence", "enabled"),
+                    "the LES closure (turbulence.closure: les, the default with a turbulent"
+                    " inflow) carries the sub-grid tke on the wind particles, so it needs"
+                    " turbulence.enabled: true; for no noise on top set turbulence.alpha: 0,"
+                    " or choose turbulence.closure: rans",
+                )
+            )
+        if not config.wind.eddy_viscosity:
+            problems.append(
+                (
+                    ("wind", "eddy_viscosity"),
+                    "the LES closure is an eddy viscosity: with turbulence.closure: les keep"
+                    " wind.eddy_viscosity: true",
+                )
+            )
     lower, upper = config.domain.origin, config.domain.upper
     for name, plane in config.output.exr.slices.items():
         i = "xyz".index(plane.axis)

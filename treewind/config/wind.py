@@ -71,14 +71,15 @@ class GustConfig(StrictModel):
 
 class InflowConfig(StrictModel):
     """A turbulent inflow: a Mann box of surface-layer turbulence carried by the mean
-    wind (issue 33, in progress: the prescribed wind samples it; the FLIP wind does not
-    yet)."""
+    wind (issue 33): the prescribed wind samples it at the segments; the FLIP wind takes
+    it in through its inflow face and starts with its box full of it."""
 
     model: Literal["none", "mann"] = Field(
         "none",
         description="mann: Mann's sheared spectral tensor (Mann 1994; IEC 61400-1 Annex C),"
-        " sampled at the segments by Taylor's hypothesis (wind.model: prescribed only, for"
-        " now); none: the mean wind alone.",
+        " carried by the mean wind (Taylor's hypothesis): sampled at the segments"
+        " (prescribed), or entering through the inflow face (flip, with the LES closure by"
+        " default); none: the mean wind alone.",
     )
     intensity: float | None = Field(
         None,
@@ -139,8 +140,14 @@ class WindConfig(StrictModel):
     transfer: Literal["flip", "apic"] = Field(
         "flip", description="Particle-grid transfer: flip (FLIP/PIC blend) or apic (affine)."
     )
-    flip_ratio: float = Field(
-        0.95, ge=0, le=1, description="FLIP/PIC blend of the grid-to-particle transfer."
+    flip_ratio: float | None = Field(
+        None,
+        ge=0,
+        le=1,
+        description="FLIP/PIC blend of the grid-to-particle transfer. Default 0.95; 0.99"
+        " with a turbulent inflow, whose eddies the blend's numerical viscosity"
+        " (1 - r) h^2 / (6 dt) would damp (0.05 m^2/s at 0.95 in the demo, 3x Deardorff's"
+        " sub-grid K_m: a 4 m eddy lost half its amplitude over 16 m).",
     )
     pressure_tolerance: float = Field(
         1e-3,
@@ -180,11 +187,6 @@ class WindConfig(StrictModel):
     @model_validator(mode="after")
     def _inflow_is_known(self) -> WindConfig:
         i = self.inflow
-        if i.model == "mann" and self.model != "prescribed":
-            raise ValueError(
-                "wind.inflow.model: mann is sampled by wind.model: prescribed only, for now"
-                " (the FLIP wind's turbulent inflow is issue 33's next step)"
-            )
         if i.model == "mann" and i.intensity is None and self.profile.type != "log":
             raise ValueError(
                 "wind.inflow.intensity is needed with a power or uniform profile (only a"
@@ -260,6 +262,14 @@ class TurbulenceConfig(StrictModel):
         " the ground's bound kappa (z + z0).",
     )
     canopy: CanopySourcesConfig = Field(default_factory=lambda: CanopySourcesConfig())
+    closure: Literal["rans", "les"] | None = Field(
+        None,
+        description="The FLIP wind's sub-grid closure (with wind.eddy_viscosity): rans, the"
+        " k-epsilon of the whole turbulence (a steady mean flow); les, Deardorff's"
+        " one-equation model of the sub-grid tke (K_m = 0.1 l sqrt(e)), so the resolved"
+        " gusts of a turbulent inflow live. Default: les with wind.inflow.model mann, rans"
+        " otherwise.",
+    )
 
 
 #: Lower band edge of a texture made without a grid (`treewind noise`, a prescribed

@@ -57,6 +57,7 @@ from treewind.physics.exchange import (
     sheltered_faces,
 )
 from treewind.physics.grid_forces import ground_drag, restore
+from treewind.physics.les import DeardorffClosure, inflow_subgrid_energy
 from treewind.physics.particles import (
     ParticleStore,
     mark_thinned,
@@ -90,6 +91,9 @@ class FlipParameters:
     closure: ClosureParameters | None = None
     #: the projection's preconditioner: 'multigrid' or 'mic0' (`physics.pressure`)
     pressure_solver: str = "multigrid"
+    #: the closure's model when `closure` is set: 'rans' (k-epsilon, `physics.closure`)
+    #: or 'les' (Deardorff's sub-grid e, `physics.les`; with a turbulent inflow)
+    closure_model: str = "rans"
     #: 'sorted': float32 particles kept in cell order, P2G in slabs three apart, G2P with
     #: shared stencils (`kernels.transfer`); 'chunked': the first release's float64
     #: particles in arrival order and P2G into private copies of the grids
@@ -130,9 +134,11 @@ class FlipWind(Wind):
         two_way: bool = False,
         clock: StageClock | None = None,
         t: float = 0.0,
+        inflow=None,
     ):
         self.params = params
         self.mean_wind = mean_wind
+        self.turbulent_inflow = inflow
         self.points = points
         self.drag = drag
         self.two_way = two_way
@@ -140,10 +146,16 @@ class FlipWind(Wind):
             raise ValueError("a two-way FlipWind needs the segments' drag points and drag law")
         self.clock = clock if clock is not None else StageClock()
         self.has_budget = params.tke is not None
+        if params.closure_model not in ("rans", "les"):
+            raise ValueError(f"unknown closure {params.closure_model!r}; 'rans' or 'les'")
+        self.les = params.closure is not None and params.closure_model == "les"
+        if self.les and params.tke is None:
+            raise ValueError(
+                "the LES closure carries the sub-grid e on the particles: it needs tke"
+            )
+        closure_type = DeardorffClosure if self.les else SubgridClosure
         self.closure = (
-            SubgridClosure(params.closure, params.ground_drag)
-            if params.closure is not None
-            else None
+            closure_type(params.closure, params.ground_drag) if params.closure is not None else None
         )
         # the last exchange's drag points and their sheltered wind (P, 3), for the
         # canopy sources of the closure
@@ -186,6 +198,7 @@ class FlipWind(Wind):
         self.grid_exchange = GridExchange(self.origin, h, self.shape, self.y_periodic)
         self._exchange_points = None  # the drag points of the current wind step
         self.momentum_lost = np.zeros(3)
+        self._inflow_faces = None  # the inflow face's points, made at the first use
         self.rng = np.random.default_rng(params.seed)
         self._cell_z = self.origin[2] + (np.arange(nz) + 0.5) * h
         # fill the box: jittered particles with the inflow profile, and the grid from them
@@ -239,6 +252,12 @@ class FlipWind(Wind):
         """(n, 2) k and eps of the approaching wind at heights z, or None without tke."""
         if self.params.tke is None:
             return None
+        if self.les:
+            cut = 0.0 if self.turbulent_inflow is None else self.turbulent_inflow.subgrid_energy(t)
+            return inflow_subgrid_energy(
+                z - self.origin[2], self.mean_wind.profile, self.mean_wind.speed(t),
+                self.params.tke, self.h, cut,
+            )  # fmt: skip
         return inflow_tke(
             z - self.origin[2], self.mean_wind.profile, self.mean_wind.speed(t), self.params.tke
         )
@@ -318,15 +337,23 @@ class FlipWind(Wind):
         j, k = np.divmod(rem, nz)
         jitter = self.rng.random((len(cells), 3))
         position = self.origin + (np.column_stack([i, j, k]) + jitter) * self.h
-        # the inflow profile as the grid holds it: its values at the cell-centre heights,
-        # linear between them and constant below the first and above the last (the
-        # trilinear sampling of the faces). Point values of a log law near z0 would put
-        # particles far slower than the first face into the bottom cells.
+        return position, self._approaching(position, t)
+
+    def _approaching(self, position: np.ndarray, t: float) -> np.ndarray:
+        """(n, 3) m/s: the approaching wind at positions (n, 3) m at time t: the inflow
+        profile as the grid holds it (its values at the cell-centre heights, linear
+        between them and constant below the first and above the last: the trilinear
+        sampling of the faces; point values of a log law near z0 would put particles
+        far slower than the first face into the bottom cells), and the turbulent
+        inflow's gusts there when there is one (Taylor's frozen box: the air that
+        reaches `position` by t)."""
         profile = self.inflow(self._cell_z, t)
         velocity = np.column_stack(
             [np.interp(position[:, 2], self._cell_z, profile[:, c]) for c in range(3)]
         )
-        return position, velocity
+        if self.turbulent_inflow is not None:
+            velocity += self.turbulent_inflow.velocity(position, t)
+        return velocity
 
     def cfl_dt(self, cfl: float) -> float:
         """Largest step moving nothing more than `cfl` cells, s (grid and particles)."""
@@ -347,7 +374,18 @@ class FlipWind(Wind):
     def _boundaries(self, t: float) -> None:
         """Fixed faces: inflow profile at x = 0, slip ground and sky, slip or periodic y."""
         nx, ny, nz = self.shape
-        self.u[0, :, :] = self.inflow(self._cell_z, t)[:, 0][None, :]
+        if self.turbulent_inflow is None:
+            self.u[0, :, :] = self.inflow(self._cell_z, t)[:, 0][None, :]
+        else:
+            if self._inflow_faces is None:  # (ny nz, 3) m: the inflow face's u faces
+                y = self.origin[1] + (np.arange(ny) + 0.5) * self.h
+                yy, zz = np.meshgrid(y, self._cell_z, indexing="ij")
+                self._inflow_faces = np.column_stack(
+                    [np.full(yy.size, self.origin[0]), yy.ravel(), zz.ravel()]
+                )
+            gusts = self.turbulent_inflow.velocity(self._inflow_faces, t)[:, 0]
+            mean = self.inflow(self._cell_z, t)[:, 0][None, :]
+            self.u[0, :, :] = mean + gusts.reshape(ny, nz)
         self.w[:, :, 0] = 0.0
         self.w[:, :, nz] = 0.0
         if self.y_periodic:
@@ -466,12 +504,16 @@ class FlipWind(Wind):
         vel = np.empty_like(new)
         with threads_for("sample_velocity", len(new)):
             sample_velocity(self.u, self.v, self.w, new, self.origin, h, self.y_periodic, vel)
+        entering = i == 0
+        if self.turbulent_inflow is not None:
+            # the inflow column's new air is the approaching wind's, gusts (u, v, w) and
+            # all: they enter with it (the grid there holds only what P2G left)
+            vel[entering] = self._approaching(new[entering], t)
         tke = None
         if p.tke is not None:
             # from the neighbours; in the inflow column, the approaching wind's
             floors = (p.tke.k_floor, p.tke.eps_floor)
             tke = neighbour_means(kept_tke, cell_of, cells, self.shape, self.y_periodic, floors)
-            entering = i == 0
             tke[entering] = self._inflow_tke(new[entering, 2], t)
         self._append(new, vel, tke)
         return cells
@@ -568,14 +610,17 @@ class FlipWind(Wind):
         return velocity, tke, "budget"
 
     def peak_speed(self) -> float:
-        return self.mean_wind.peak_speed()
+        """The event's peak, and four standard deviations of the inflow's gusts."""
+        gusts = 0.0 if self.turbulent_inflow is None else 4.0 * self.turbulent_inflow.box.intensity
+        return self.mean_wind.peak_speed() * (1.0 + gusts)
 
     def memory_bytes(self) -> int:
         """The particles (twice: the step's copies, or the sorted layout's second
-        buffers), the grids and P2G's copies."""
+        buffers), the grids, P2G's copies and the turbulent inflow's box."""
         grids = self.u.nbytes + self.v.nbytes + self.w.nbytes
         particles = self.particle_count * self.particles.nbytes
-        return 2 * particles + 12 * grids + self._p2g_private.nbytes
+        box = 0 if self.turbulent_inflow is None else self.turbulent_inflow.velocity_box.nbytes
+        return 2 * particles + 12 * grids + self._p2g_private.nbytes + int(box)
 
     # --- the step ----------------------------------------------------------------------
     def _to_grid(self) -> None:
@@ -657,9 +702,12 @@ class FlipWind(Wind):
         clock.lap("reseeding")
         # --- aeolian tke (DESIGN §1 stage 4) ---
         if self.params.tke is not None:
-            advance_aeolian(self, self.params.tke, dt)
-            if self.closure is not None:
-                self._close_tke(nu, dt)
+            if self.les:
+                self.closure.advance_tke(self, nu, dt)
+            else:
+                advance_aeolian(self, self.params.tke, dt)
+                if self.closure is not None:
+                    self._close_tke(nu, dt)
             clock.lap("tke")
 
     def _close_tke(self, nu: np.ndarray, dt: float) -> None:

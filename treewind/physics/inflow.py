@@ -65,6 +65,12 @@ class InflowBox:
     length_scale: float
     gamma: float
     intensity: float
+    #: m: the particle grid that holds the field (the FLIP wind's cell: its transfer's
+    #: filter is taken out of the box, `mann_box`), or None: sampled directly
+    grid_cell: float | None = None
+    #: the box's floor and top are the domain's ground and lid (`mann_box`'s walls):
+    #: shape[2] cells span exactly the domain's height, sampled without wrapping
+    walls: bool = False
 
     @property
     def cells(self) -> int:
@@ -73,8 +79,9 @@ class InflowBox:
     @property
     def memory_bytes(self) -> int:
         """The box (12 bytes a cell) and its making (the three half-spectra, 24 bytes a
-        cell, and one component's real noise while it is transformed, 8), bytes."""
-        return 44 * self.cells
+        cell, and one component's real noise while it is transformed, 8), bytes; a box
+        with walls is made twice as tall."""
+        return 44 * self.cells * (2 if self.walls else 1)
 
     def describe(self) -> str:
         n1, n2, n3 = self.shape
@@ -91,8 +98,14 @@ class TurbulentInflow:
     def __init__(self, box: InflowBox, mean, seed: int):
         self.box = box
         self.mean = mean  # `physics.wind.MeanWind`: its speed and direction
-        made = mann_box(box.shape, (box.cell,) * 3, box.length_scale, 1.0, seed, box.gamma)
+        made = mann_box(
+            box.shape, (box.cell,) * 3, box.length_scale, 1.0, seed, box.gamma, box.grid_cell,
+            box.walls,
+        )  # fmt: skip
         self.velocity_box = made.velocity  # (3, n1, n2, n3) float32, sigma_u = 1
+        #: the box's variance above the grid's cutoff (`box.grid_cell`), as e per
+        #: sigma_u^2: (1/2) sum of the three components' (0 without a grid)
+        self.cut_energy = 0.5 * float(sum(made.cut_variance))
         d = mean.direction
         self.along = d
         self.across = np.array([-d[1], d[0], 0.0])
@@ -114,6 +127,11 @@ class TurbulentInflow:
         slope = (u[i + 1] - u[i]) / (keys[i + 1] - keys[i])
         return float(self._key_distance[i] + u[i] * dt + 0.5 * slope * dt * dt)
 
+    def subgrid_energy(self, t: float) -> float:
+        """m^2/s^2: the e of the turbulence the box leaves to the grid's sub-grid model
+        at time t (its cut variance at sigma_u = I U(t))."""
+        return self.cut_energy * (self.box.intensity * self.mean.speed(t)) ** 2
+
     def velocity(self, points: np.ndarray, t: float) -> np.ndarray:
         """(n, 3) m/s: the box's fluctuation at points (n, 3) m at time t (trilinear
         on the periodic box)."""
@@ -122,6 +140,9 @@ class TurbulentInflow:
         x = (points @ self.along - self.distance(t)) / h
         y = (points @ self.across) / h
         z = points[:, 2] / h
+        if self.box.walls:  # planes 0 .. n3, the ground to the lid: clamp, not wrap
+            z = np.clip(z, 0.0, n3 * (1.0 - 1e-12))
+            n3 = n3 + 1
         i0 = np.floor(x).astype(np.int64)
         j0 = np.floor(y).astype(np.int64)
         k0 = np.floor(z).astype(np.int64)

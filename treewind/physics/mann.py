@@ -52,6 +52,9 @@ class MannBox:
 
     velocity: np.ndarray
     spacing: tuple[float, float, float]
+    #: (3,) (m/s)^2: each component's variance taken out above a grid's cutoff (made
+    #: with `grid_cell`; zeros otherwise), at the box's scaling
+    cut_variance: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -139,6 +142,17 @@ def _cell_mean_root(k1, k2, k3, dk2, dk3, offsets, length, gamma):
     return np.moveaxis(root, (2, 3), (0, 1))
 
 
+def particle_grid_filter(k1, k2, k3, h: float):
+    """The particle-to-grid transfer's filter on a velocity field, prod_a sinc^2(k_a h /
+    2) at wave numbers (1/m; broadcast together): the hat of half-width h of P2G,
+    averaged over particles spread uniformly. Within the kept band |k| <= pi / (2 h)
+    it is at least 0.53 (the band's corner on the diagonal)."""
+    out = 1.0
+    for k in (k1, k2, k3):
+        out = out * np.sinc(np.asarray(k) * h / (2.0 * np.pi)) ** 2
+    return out
+
+
 def mann_box(
     shape: tuple[int, int, int],
     spacing: tuple[float, float, float],
@@ -146,15 +160,43 @@ def mann_box(
     sigma_u: float,
     seed: int,
     gamma: float = IEC_GAMMA,
+    grid_cell: float | None = None,
+    walls: bool = False,
 ) -> MannBox:
     """A seeded Mann box of `shape` (n1, n2, n3) cells of `spacing` (m), Mann's length
     scale `length` (m) and shear distortion `gamma`, scaled to the standard deviation
     `sigma_u` (m/s) of its u. The same arguments give the same bits. Memory: the box
     (3 n1 n2 n3 float32) and the three noise half-spectra (3 n1 n2 (n3/2 + 1)
     complex128), which become the velocity's in place, one x-plane of wave numbers at
-    a time."""
+    a time.
+
+    grid_cell (m): the cell h of a particle grid that will hold the field (the FLIP
+    wind): the box keeps only the wave numbers |k| <= pi / (2 h) (wavelengths of four
+    cells and more), those the grid carries; the grid's transfers damp narrower eddies
+    within a few metres (at 4 m downwind of the inflow, 8 m-long structures one or two
+    cells across had lost half their variance), so the inflow hands that share to the
+    sub-grid e instead (`MannBox.cut_variance`), and the kept band is divided by the
+    particle-to-grid transfer's filter (`particle_grid_filter`), so that the grid's
+    wind holds Mann's spectrum over it rather than the hat's smoothing of it (at t = 0
+    a 3.3 m eddy kept half its v power through the hat and the probe's interpolation).
+    The scaling to sigma_u is that of the whole field as Mann's tensor gives it, before
+    the cut and the filter's compensation.
+
+    walls: the box's floor and top are a ground and a lid (the FLIP wind's slip walls):
+    the field is made twice as tall (2 n3 cells) and mirrored, u and v even and w odd
+    about z = 0 (the method of images), which makes w = 0 at z = 0 and z = n3 d3 and
+    keeps the field divergence-free; the box returned holds the n3 + 1 planes z = 0 ..
+    n3 d3. Far from the walls the variance is the tensor's; at them w's goes to zero
+    and u's and v's double (the walls' blocking; Hunt & Graham 1978 give 1.5 for
+    isotropic turbulence). Without it a periodic box's w crosses the walls, and the
+    projection takes that w out of the air as it enters (25-40% of sigma_w 3-9 m up a
+    12 m box).
+    """
     n1, n2, n3 = (int(n) for n in shape)
     d1, d2, d3 = (float(d) for d in spacing)
+    height = n3
+    if walls:
+        n3 = 2 * n3
     rng = np.random.default_rng(seed)
     spectra = [np.fft.rfftn(rng.standard_normal((n1, n2, n3))) for _ in range(3)]
     k1 = 2.0 * np.pi * np.fft.fftfreq(n1, d1)
@@ -188,11 +230,45 @@ def mann_box(
             spectra[i][:, n2 // 2] = 0.0
         if n3 % 2 == 0:
             spectra[i][:, :, n3 // 2] = 0.0
+    # Parseval: each component's variance, whole and above the grid's cutoff
+    twice = np.full(n3 // 2 + 1, 2.0)  # the half-spectrum's modes stand for two
+    twice[0] = 1.0
+    if n3 % 2 == 0:
+        twice[-1] = 1.0
+    whole, cut = np.zeros(3), np.zeros(3)
+    if grid_cell is not None:
+        for a in range(n1):  # plane by plane: no (n1, n2, n3/2+1) temporaries
+            power = twice * np.abs(spectra[0][a]) ** 2
+            whole[0] += power.sum()
+            beyond = k1[a] ** 2 + k2**2 + k3**2 > (np.pi / (2.0 * grid_cell)) ** 2
+            # the particle-to-grid hat's filter, taken out of what is kept
+            gain = 1.0 / particle_grid_filter(k1[a], k2, k3, grid_cell)
+            for i in range(3):
+                power = twice * np.abs(spectra[i][a]) ** 2
+                if i:
+                    whole[i] += power.sum()
+                cut[i] += power[beyond].sum()
+                spectra[i][a][beyond] = 0.0
+                spectra[i][a] *= gain
+        whole, cut = whole / (n1 * n2 * n3) ** 2, cut / (n1 * n2 * n3) ** 2
     velocity = np.empty((3, n1, n2, n3), dtype=np.float32)
     for i in range(3):
         velocity[i] = np.fft.irfftn(spectra[i], s=(n1, n2, n3), axes=(0, 1, 2))
         spectra[i] = None  # free each half-spectrum once it is transformed
-    std = float(np.std(velocity[0], dtype=np.float64))
-    if std > 0.0:
-        velocity *= np.float32(sigma_u / std)
-    return MannBox(velocity, (d1, d2, d3))
+    if grid_cell is None:
+        std = float(np.std(velocity[0], dtype=np.float64))
+    else:
+        std = float(np.sqrt(whole[0]))
+    scale = sigma_u / std if std > 0.0 else 1.0
+    velocity *= np.float32(scale)
+    if walls:  # the images: planes k and n3 - k (mod n3), k = 0 .. height
+        image = (n3 - np.arange(height + 1)) % n3
+        mirrored = np.empty((3, n1, n2, height + 1), dtype=np.float32)
+        for i, sign in enumerate((1.0, 1.0, -1.0)):
+            for k in range(height + 1):
+                plane = velocity[i, :, :, k] + np.float32(sign) * velocity[i, :, :, image[k]]
+                mirrored[i, :, :, k] = plane * np.float32(np.sqrt(0.5))
+        mirrored[2, :, :, 0] = 0.0  # exactly: the planes are their own images there
+        mirrored[2, :, :, height] = 0.0
+        velocity = mirrored
+    return MannBox(velocity, (d1, d2, d3), tuple(float(c) for c in cut * scale**2))
