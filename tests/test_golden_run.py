@@ -34,7 +34,9 @@ and added `tip_wind`; issue 19 made the noise coherent; issue 20 wrote the glTF 
 own serialiser (same JSON and binary) and grew the stems through numba (points moved by
 < 1e-12 m); issue 21 stored skin weights and joints as bytes. Issue 31 made the record
 hold values and the host's signature, and made it again for the host-independent build
-(the same trees to 1e-15 relative; the BLAS products had fused multiply-adds).
+(the same trees to 1e-15 relative; the BLAS products had fused multiply-adds). Issue
+33 made it again on purpose: the coherent noise is carried by one convection velocity
+(the event's wind), no longer by each segment's own.
 
 A bit-for-bit mismatch on the recorded host after a change of numpy, numba, the compiler
 or the C library is not a bug in itself: look at what changed, then record again with

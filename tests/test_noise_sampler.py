@@ -99,15 +99,22 @@ def test_trajectories_are_seeded():
 # --- coherent sampling and the sub-grid share (issue 19) ---------------------------------
 
 
-def test_coherent_sampling_is_frozen_turbulence_carried_by_the_wind(texture):
+@pytest.fixture(scope="module")
+def band_field():
+    from treewind.physics.noise import build_band_field
+
+    return build_band_field(default_noise_parameters(size=256, seed=2))
+
+
+def test_coherent_sampling_is_frozen_turbulence_carried_by_the_wind(band_field):
     """Taylor's hypothesis: a segment a distance d downwind of another reads, d / U
-    later, exactly what the first read (the texture is a field the air carries at U);
-    two segments at one place read the same V."""
+    later, exactly what the first read (the field is carried at U); two segments at one
+    place read the same V."""
     from treewind.physics.noise import CoherentNoiseSampler
 
     speed, fps = 4.0, 24.0
-    sampler = CoherentNoiseSampler(texture, 3, 0.0, speed / fps, seed=3)
-    wind = np.tile([speed, 0.0, 0.0], (3, 1))
+    sampler = CoherentNoiseSampler(band_field, 3, 0.0, speed / fps, seed=3)
+    wind = np.array([[speed, 0.0, 0.0]])
     position = np.array([[1.0, 2.0, 3.0], [1.0, 2.0, 3.0], [1.7, 2.0, 3.0]])
     first = sampler.sample(position, 0.0, wind)
     np.testing.assert_array_equal(first[0], first[1])
@@ -118,22 +125,46 @@ def test_coherent_sampling_is_frozen_turbulence_carried_by_the_wind(texture):
     np.testing.assert_allclose(sampler.sample(position, 0.0, wind)[2], first[0], atol=1e-6)
 
 
-def test_coherent_sampling_shares_gusts_nearby_not_far_away():
+def test_coherent_sampling_shares_gusts_nearby_not_far_away(band_field):
     """Texel U/fps = 0.17 m and a 1.6-7 Hz band (wavelengths 0.6-2.5 m): twigs 5 cm
-    apart read almost the same V (correlation > 0.9), twigs 20 m apart unrelated
+    apart across the wind or up read almost the same V (correlation > 0.9: the field
+    is three-dimensional, no direction reads one texel), twigs 5 m apart unrelated
     (|correlation| < 0.1), over 2000 places."""
     from treewind.physics.noise import CoherentNoiseSampler
 
-    texture = build_noise_texture(default_noise_parameters(size=512, seed=2))
     rng = np.random.default_rng(0)
     base = rng.uniform(0, 60, (2000, 3))
-    wind = np.zeros((2000, 3))
-    sampler = CoherentNoiseSampler(texture, 2000, 0.0, 4.0 / 24.0, seed=1)
-    here = sampler.sample(base, 0.0, wind)[:, 0]
-    near = sampler.sample(base + [0.0, 0.05, 0.0], 0.0, wind)[:, 0]
-    far = sampler.sample(base + [0.0, 20.0, 0.0], 0.0, wind)[:, 0]
-    assert np.corrcoef(here, near)[0, 1] > 0.9
+    still = np.zeros((1, 3))
+    sampler = CoherentNoiseSampler(band_field, 2000, 0.0, 4.0 / 24.0, seed=1)
+    here = sampler.sample(base, 0.0, still)[:, 0]
+    for step in ([0.0, 0.05, 0.0], [0.0, 0.0, 0.05], [0.0, 0.05, -0.05]):
+        near = sampler.sample(base + step, 0.0, still)[:, 0]
+        assert np.corrcoef(here, near)[0, 1] > 0.9, step
+    far = sampler.sample(base + [0.0, 5.0, 0.0], 0.0, still)[:, 0]
     assert abs(np.corrcoef(here, far)[0, 1]) < 0.1
+
+
+def test_a_segment_reads_only_the_band_in_time():
+    """Issue 33: a segment carried through by the wind reads the band and nothing below
+    it. The thesis's 2D texture read along a line (the coherent sampler's until issue
+    33) sees the annulus's 1D marginal: 46% of its variance below a 3-7 Hz band. The
+    band field holds its band in the along-wind wave number: over 60 s at 24 fps, less
+    than 1% of the variance below 2.9 Hz (Welch's Hann window leaks ~1e-3 across a
+    bin)."""
+    from scipy.signal import welch
+
+    from treewind.physics.noise import CoherentNoiseSampler, build_band_field
+
+    field = build_band_field(default_noise_parameters(size=512, min_freq=3.0, max_freq=7.0,
+                                                      fps=24.0, seed=4))  # fmt: skip
+    sampler = CoherentNoiseSampler(field, 1, 0.0, 8.0 / 24.0, seed=1)
+    convection = np.array([[8.0, 0.0, 0.0]])
+    series = []
+    for _ in range(24 * 60):
+        series.append(sampler.sample(np.array([[1.0, 2.0, 5.0]]), 0.0, convection)[0, 0])
+        sampler.advance(convection, 1.0 / 24.0)
+    f, power = welch(np.array(series), fs=24.0, nperseg=512)
+    assert power[f < 2.9].sum() / power.sum() < 0.01
 
 
 def test_subgrid_share_is_the_inertial_range_above_the_cutoff():
@@ -148,3 +179,32 @@ def test_subgrid_share_is_the_inertial_range_above_the_cutoff():
     got = subgrid_tke(np.array([10.0, 1e-4]), np.array([eps, eps]), h)
     assert got[0] == pytest.approx(expected, rel=1e-6)
     assert got[1] == 1e-4  # a weak k is all sub-grid
+
+
+def test_the_run_carries_the_coherent_noise_with_one_convection(tmp_path):
+    """Taylor's hypothesis with one convection velocity (issue 33): every segment's
+    drift through the texture is the same, the event's wind integrated, however
+    different the resolved winds at the segments (a log profile: the crown's top
+    in twice the wind of its base). With each segment's own wind, neighbouring twigs
+    parted in the texture as (u_a - u_b) t and stopped sharing gusts."""
+    from treewind.config import parse_config
+    from treewind.simulation import Simulation
+
+    config = parse_config(
+        """
+time: {fps: 24, frames: 6}
+wind:
+  model: prescribed
+  profile: {roughness_length: 0.05, reference_height: 10.0}
+  event: [{t: 0.0, speed: 6.0}]
+noise: {size: 64}
+trees:
+  - {source: weberpenn, species: quaking_aspen, params: {Levels: 2, 1Branches: 8}, seed: 1}
+"""
+    )
+    sim = Simulation(config, tmp_path / "run")
+    for frame in range(1, 7):
+        sim.advance_frame(frame)
+    drift = sim.sampler.drift
+    np.testing.assert_array_equal(drift, np.broadcast_to(drift[:1], drift.shape))
+    np.testing.assert_allclose(drift[0], [6.0 * 6 / 24, 0.0, 0.0], rtol=1e-12)

@@ -52,6 +52,10 @@ LEAF_BYTES = 300
 #: bytes per texel at the peak of building the noise texture (3 components: white noise
 #: float64, its spectrum, the filtered spectrum and its inverse complex128)
 NOISE_TEXEL_BYTES = 3 * (8 + 16 + 16 + 16)
+#: bytes per cell of the coherent sampler's band field while it is made: the field (3
+#: float32) and one component's white noise (float64), half-spectrum (complex128 over
+#: half the cells) and inverse (float64)
+BAND_CELL_BYTES = 12 + 8 + 8 + 8
 #: bytes of a cache frame per segment (FRAME_KEYS: rotation 16, base 12, tip 12, tke 4,
 #: drag 12) and per tip segment (tip position and wind, 24), per tree (56) and fixed
 CACHE_SEGMENT_BYTES, CACHE_TIP_BYTES, CACHE_TREE_BYTES = 16 + 12 + 12 + 4 + 12, 24, 56
@@ -212,7 +216,12 @@ def run_size(config, frames=None, trees=None) -> RunSize:
         memory["grids"] = 12 * 8 * faces + private + 16 * cells
         checkpoint += particles * row + 8 * (faces + cells)
     if config.turbulence.enabled and config.turbulence.alpha > 0 and noise_band(config):
-        memory["noise"] = NOISE_TEXEL_BYTES * config.noise.size**2
+        if config.noise.sampling == "independent":
+            memory["noise"] = NOISE_TEXEL_BYTES * config.noise.size**2
+        else:  # the band field, made a component at a time (`build_band_field`)
+            from treewind.physics.noise import BAND_FIELD_ACROSS
+
+            memory["noise"] = BAND_CELL_BYTES * config.noise.size * BAND_FIELD_ACROSS**2
     from treewind.parameters import inflow_box
 
     box = inflow_box(config)

@@ -52,6 +52,7 @@ from treewind.physics.inflow import TurbulentInflow
 from treewind.physics.noise import (
     CoherentNoiseSampler,
     NoiseSampler,
+    build_band_field,
     build_noise_texture,
     subgrid_tke,
     synthesised_wind,
@@ -105,6 +106,7 @@ class Simulation:
         self.drag = SegmentDrag(self.forest, drag_parameters(config.branches))
         self.tips = _tip_segments(self.forest.parent)
         mean = mean_wind(config, seeds[0])
+        self.mean_wind = mean
         # the FLIP wind carries the k-epsilon budget when the turbulence is on
         has_budget = config.wind.model == "flip" and config.turbulence.enabled
         if config.wind.model == "flip":
@@ -148,12 +150,14 @@ class Simulation:
         if not build:
             return
         seed = int(texture_seed.generate_state(1)[0])
-        self.noise = build_noise_texture(noise_parameters(n, seed, min_freq=band[0]))
-        if n.sampling == "independent":
+        params = noise_parameters(n, seed, min_freq=band[0])
+        if n.sampling == "independent":  # the thesis's 2D texture, a path per segment
+            self.noise = build_noise_texture(params)
             self.sampler = NoiseSampler(
                 self.noise, m, sampler_seed, texels_per_frame=n.texels_per_frame
             )
             return
+        self.noise = build_band_field(params)  # the band in time, sampled in 3D
         texel = max(event_peak_speed(c), 0.1) / n.fps
         self.sampler = CoherentNoiseSampler(self.noise, m, c.wind.direction, texel, sampler_seed)
 
@@ -231,9 +235,17 @@ class Simulation:
                 reaction = coupled.impulse / dt if self.wind.two_way else None
                 self.wind.step(dt, start, reaction)
                 if self.coherent:
-                    self.sampler.advance(coupled.velocity, dt)
+                    self.sampler.advance(self.convection(start), dt)
             np.maximum(peak, self.branches.base_bending(), out=peak)
         return FrameLoads(drag=force, wind=coupled.velocity, tke=coupled.tke, peak_base_moment=peak)
+
+    def convection(self, t: float) -> np.ndarray:
+        """(1, 3) m/s: the one velocity that carries the coherent noise's frozen field
+        over the wind step starting at t, the event's speed at the reference height
+        along the wind (Taylor's hypothesis). Each segment's own resolved wind would
+        part neighbouring twigs in the texture as (u_a - u_b) t, so that within seconds
+        they no longer shared a gust (issue 33)."""
+        return (self.mean_wind.speed(t) * np.asarray(self.mean_wind.direction))[None, :]
 
     def substep(self, t: float, h: float, coupled: Coupled | None):
         """One substep of DESIGN §1, the stages in order. coupled: this wind step's
@@ -262,7 +274,9 @@ class Simulation:
         wind = coupled.velocity
         if self.noise_alpha > 0.0:
             if self.coherent:
-                noise = self.sampler.sample(segments.mid, t - coupled.start, coupled.velocity)
+                noise = self.sampler.sample(
+                    segments.mid, t - coupled.start, self.convection(coupled.start)
+                )
             else:
                 noise = self.sampler.sample(t * self.fps)
             wind = synthesised_wind(coupled.velocity, coupled.noise_tke, self.noise_alpha, noise)

@@ -151,8 +151,9 @@ class ArborealState:
 
 @dataclass
 class NoiseState:
-    """The coherent noise's drift [issue 19]: drift (m, 3) m, the integral of the resolved
-    wind at each segment since t = 0 (`CoherentNoiseSampler`)."""
+    """The coherent noise's drift [issues 19, 33]: drift (m, 3) m, the integral of the
+    convection velocity since t = 0, the same for every segment (`CoherentNoiseSampler`,
+    `Simulation.convection`)."""
 
     drift: np.ndarray
 

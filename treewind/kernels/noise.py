@@ -50,3 +50,30 @@ def sample_along_trajectories(texture, start, direction, distance, out):
                 + w01 * texture[ix0, iy1, c]
                 + w11 * texture[ix1, iy1, c]
             )
+
+
+@njit(cache=True, parallel=True)
+def sample_band_field(field, coords, out):
+    """Trilinear, wrapping lookup of the 3D band field at coords.
+
+    field:  (n1, n2, n3, 3) float32, dimensionless noise velocity V
+    coords: (n, 3) float64, texels (along the wind, across it, up)
+    out:    (n, 3) float32, written: V at each point
+    """
+    n1, n2, n3 = field.shape[0], field.shape[1], field.shape[2]
+    for s in prange(coords.shape[0]):
+        x = coords[s, 0] - n1 * np.floor(coords[s, 0] / n1)
+        y = coords[s, 1] - n2 * np.floor(coords[s, 1] / n2)
+        z = coords[s, 2] - n3 * np.floor(coords[s, 2] / n3)
+        i0, j0, k0 = int(np.floor(x)), int(np.floor(y)), int(np.floor(z))
+        fx, fy, fz = x - i0, y - j0, z - k0
+        i0, j0, k0 = i0 % n1, j0 % n2, k0 % n3  # x may round up to n after the wrap
+        i1, j1, k1 = (i0 + 1) % n1, (j0 + 1) % n2, (k0 + 1) % n3
+        for c in range(3):
+            c00 = field[i0, j0, k0, c] * (1.0 - fx) + field[i1, j0, k0, c] * fx
+            c10 = field[i0, j1, k0, c] * (1.0 - fx) + field[i1, j1, k0, c] * fx
+            c01 = field[i0, j0, k1, c] * (1.0 - fx) + field[i1, j0, k1, c] * fx
+            c11 = field[i0, j1, k1, c] * (1.0 - fx) + field[i1, j1, k1, c] * fx
+            low = c00 * (1.0 - fy) + c10 * fy
+            high = c01 * (1.0 - fy) + c11 * fy
+            out[s, c] = low * (1.0 - fz) + high * fz

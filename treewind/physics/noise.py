@@ -34,7 +34,7 @@ import numpy as np
 from scipy import integrate
 
 from treewind.kernels import libm
-from treewind.kernels.noise import sample_along_trajectories
+from treewind.kernels.noise import sample_along_trajectories, sample_band_field
 from treewind.kernels.threads import threads_for
 
 
@@ -267,60 +267,121 @@ def grid_cutoff_frequency(speed: float, cell: float) -> float:
     return speed / (2.0 * cell)
 
 
-class CoherentNoiseSampler:
-    """V at the segments read from the texture as a frozen field the air carries
-    [issue 19]: nearby twigs share a gust, distant ones do not.
+#: texels of the band field across the wind and up (at 8 m/s and 24 fps: 21 m)
+BAND_FIELD_ACROSS = 64
 
-    The texture is laid over space with texel size `texel` m (U_ref / fps: at the mean
-    wind, one texel a frame, so its band [f1, f2] Hz is a band of wavelengths U_ref / f
-    and a twig in the wind U reads it at f U / U_ref, Taylor's frozen turbulence). A
-    segment at x (3,) m reads it at s = P (x - xi) / texel + offset, xi the drift of
-    the air at the segment since t = 0 (the integral of its resolved wind, the state),
-    P (2, 3) the plane spanned by the wind direction e1 and e2 = (e_cross + e_z) / sqrt 2.
-    A 2D texture over 3D space leaves one direction unresolved: points apart along
-    e1 x e2 (the diagonal of the cross-wind plane) read the same texel.
 
-    drift: (n, 3) m, xi at the start of the current wind step
+@dataclass(frozen=True)
+class BandField:
+    """The coherent sampler's noise: a frozen 3D field whose band is in the along-wind
+    wave number, so that carried past a point at U_ref it is a time series with the
+    band [min_freq, max_freq] and nothing outside it [issue 33].
+
+    velocity: (n1, n2, n3, 3) float32, dimensionless, unit RMS and zero mean per
+    component; texels along the wind (n1 = params.size), across it and up (n2 = n3).
     """
 
-    def __init__(self, texture, count: int, direction_deg: float, texel: float, seed=0):
-        velocity = texture.velocity if isinstance(texture, NoiseTexture) else texture
-        self.texture = np.ascontiguousarray(velocity, dtype=np.float32)
+    velocity: np.ndarray
+    params: NoiseParameters
+
+
+def build_band_field(params: NoiseParameters, across: int = BAND_FIELD_ACROSS) -> BandField:
+    """The band field (`BandField`) of the texture's parameters.
+
+    On the DFT grid of texel frequencies (f_a = fps x cycles per texel, a texel being
+    what the wind moves in a frame), the power of a wave vector (f1, f2, f3) is
+    P_v(|f1|) [eq. 3.9] inside the band of |f1| and zero outside it, spread across the
+    wind as exp(-(f2^2 + f3^2) / f1^2), normalised on each plane of f1 so that the
+    one-dimensional spectrum along the wind is P_v itself: read along the wind it holds
+    only the band (the thesis's 2D annulus, read along a line, sees its 1D marginal:
+    46% of the variance below a 3-7 Hz band). Across the wind a wave of length
+    lambda decorrelates within about 0.2 lambda (Gaussian, correlation exp(-2 pi^2 d^2
+    / lambda^2)), as a gust's coherence falls over a fraction of its length (Davenport:
+    exp(-c f d / U), c ~ 7-12). White noise per component, rfftn, inverse: real, and
+    periodic every n1 texels along the wind and `across` across and up."""
+    n1, n2 = int(params.size), int(across)
+    f1 = np.abs(np.fft.fftfreq(n1)) * params.fps
+    f2 = np.abs(np.fft.fftfreq(n2)) * params.fps
+    f3 = np.abs(np.fft.rfftfreq(n2)) * params.fps
+    inside = (f1 >= params.min_freq) & (f1 <= params.max_freq) & (f1 > 0)
+    if not inside.any():
+        raise ValueError(f"the band of {params} holds no frequency of the field")
+    across_sq = f2[:, None] ** 2 + f3[None, :] ** 2
+    rng = np.random.default_rng(params.seed)
+    velocity = np.empty((n1, n2, n2, 3), dtype=np.float32)
+    twice = np.full(len(f3), 2.0)  # the half-spectrum's modes stand for two
+    twice[0] = 1.0
+    if n2 % 2 == 0:
+        twice[-1] = 1.0
+    for c in range(3):
+        spectrum = np.fft.rfftn(rng.standard_normal((n1, n2, n2)))
+        for a in range(n1):
+            if not inside[a]:
+                spectrum[a] = 0.0
+                continue
+            spread = np.exp(-across_sq / f1[a] ** 2)
+            spread /= np.sum(twice * spread)
+            power = wind_spectrum(f1[a], params.mean_wind, params.kappa) * spread
+            spectrum[a] *= np.sqrt(power)
+        raw = np.fft.irfftn(spectrum, s=(n1, n2, n2), axes=(0, 1, 2))
+        raw -= raw.mean()
+        velocity[..., c] = raw / np.sqrt(np.mean(raw**2))
+    return BandField(np.ascontiguousarray(velocity), params)
+
+
+class CoherentNoiseSampler:
+    """V at the segments read from the band field (`BandField`) as a frozen field the air
+    carries [issues 19, 33]: nearby twigs share a gust, distant ones do not.
+
+    The field is laid over space with texel size `texel` m (U_ref / fps: at the mean
+    wind, one texel a frame, so its band [f1, f2] Hz is a band of wavelengths U_ref / f,
+    Taylor's frozen turbulence). A segment at x (3,) m reads it at s = B (x - xi) /
+    texel + offset, B (3, 3) the rows e1 (the wind's direction), e_cross and e_z, xi the
+    drift of the field since t = 0 (the integral of the convection velocity the run
+    passes, the state: the event's mean wind, one for every segment,
+    `Simulation.convection`). A segment at rest reads exactly the band in time.
+
+    drift: (n, 3) m, xi at the start of the current wind step (one row per segment; a
+    convection of shape (1, 3) keeps them equal)
+    """
+
+    def __init__(self, field, count: int, direction_deg: float, texel: float, seed=0):
+        velocity = field.velocity if isinstance(field, BandField) else field
+        self.field = np.ascontiguousarray(velocity, dtype=np.float32)
         self.texel = float(texel)
         a = math.radians(direction_deg)
         e1 = np.array([math.cos(a), math.sin(a), 0.0])
         cross = np.array([-math.sin(a), math.cos(a), 0.0])
-        e2 = (cross + np.array([0.0, 0.0, 1.0])) / math.sqrt(2.0)
-        self.plane = np.stack([e1, e2])  #: (2, 3)
-        m = self.texture.shape[0]
-        self.offset = np.random.default_rng(seed).uniform(0.0, m, size=2)  #: (2,) texels
+        self.basis = np.stack([e1, cross, np.array([0.0, 0.0, 1.0])])  #: (3, 3)
+        self.offset = np.random.default_rng(seed).uniform(0.0, 1.0, size=3) * np.array(
+            self.field.shape[:3]
+        )  #: (3,) texels
         self.drift = np.zeros((count, 3))
-        self._still = np.zeros((count, 2))
 
     @property
     def count(self) -> int:
         return self.drift.shape[0]
 
     def coordinates(self, position: np.ndarray, since: float, wind: np.ndarray) -> np.ndarray:
-        """(n, 2) texels: where segments at position (n, 3) m read the texture, `since`
-        s into a wind step in which the air at them moves at wind (n, 3) m/s."""
+        """(n, 3) texels: where segments at position (n, 3) m read the field, `since`
+        s into a wind step whose convection is wind ((1, 3) or (n, 3) m/s)."""
         d = position - (self.drift + since * wind)
-        p = self.plane
-        # P d, summed in one fixed order (a matrix product would take the host's BLAS)
-        s = np.empty((len(d), 2))
-        for j in range(2):
-            s[:, j] = d[:, 0] * p[j, 0] + d[:, 1] * p[j, 1] + d[:, 2] * p[j, 2]
+        b = self.basis
+        # B d, summed in one fixed order (a matrix product would take the host's BLAS)
+        s = np.empty((len(d), 3))
+        for j in range(3):
+            s[:, j] = d[:, 0] * b[j, 0] + d[:, 1] * b[j, 1] + d[:, 2] * b[j, 2]
         return s / self.texel + self.offset
 
     def sample(self, position, since: float, wind, out: np.ndarray | None = None) -> np.ndarray:
         """V at the segments: (n, 3) float32 (`coordinates` for the arguments)."""
         if out is None:
             out = np.empty((self.count, 3), dtype=np.float32)
-        start = np.ascontiguousarray(self.coordinates(position, since, wind))
+        coords = np.ascontiguousarray(self.coordinates(position, since, wind))
         with threads_for("noise", self.count):
-            sample_along_trajectories(self.texture, start, self._still, 0.0, out)
+            sample_band_field(self.field, coords, out)
         return out
 
     def advance(self, wind: np.ndarray, dt: float) -> None:
-        """The end of a wind step of dt s in the wind (n, 3) m/s: the drift moves on."""
+        """The end of a wind step of dt s in the convection wind m/s: the drift moves on."""
         self.drift += dt * wind
