@@ -461,6 +461,9 @@ def windbreak_trees():
 
 #: tree seeds of the Fig. 4.3 comparison (configs/aspen_light_wind*.yaml use seed 1)
 FIG_4_3_SEEDS = (1, 2, 3)
+#: m: the one resampling step of every tip path in Fig. 4.3's comparison (the README's
+#: example; the tips of the light-wind aspen move a few millimetres a frame)
+FIG_4_3_STEP = 0.004
 #: what "exceeds" means there: the median over the tips at least this much higher with
 #: turbulence, and the bootstrap 95% interval of the difference above zero, every seed
 FIG_4_3_MARGIN = 1.2
@@ -470,7 +473,9 @@ def tortuosity_with_and_without():
     """Thesis Fig. 4.3: the tips' paths with and without the synthesised turbulence,
     for several trees (seeds), measured by `treewind analyze`: the tortuosity L/D (the
     first release's row), the corrected sinuosity (Benhamou 2004) and the RMS tip
-    speed in the noise band, with the comparison's bootstrap interval."""
+    speed in the noise band, with the comparison's bootstrap interval; every path of
+    both runs resampled at one step, FIG_4_3_STEP (issue 33: `analyze --step`, so the
+    step-dependent measures compare like with like)."""
     from treewind.analysis.report import analyze
 
     out = ROOT / "out" / "validation"
@@ -486,7 +491,8 @@ def tortuosity_with_and_without():
         from treewind.config import noise_band
 
         band = noise_band(config) or (1.6, 7.0)
-        report = analyze(runs, out / f"analysis_seed{seed}", start=100 / 24, band=band)
+        report = analyze(runs, out / f"analysis_seed{seed}", start=100 / 24, band=band,
+                         step=FIG_4_3_STEP)  # fmt: skip
         (comparison,) = report["comparisons"].values()
         for r in comparison:
             if r["metric"] in ratios:
@@ -772,8 +778,8 @@ def demo_drawn_wood_moves():
 
 def turbulent_empty_box():
     """Issue 33's "Empty box, turbulent inflow, 60 s" (validation/turbulent_box.py)."""
-    from scipy.signal import welch
-    from turbulent_box import kaimal_u, turbulent_box
+    from scipy.signal import coherence, welch
+    from turbulent_box import LATERAL, iec_coherence, kaimal_u, turbulent_box
 
     r = turbulent_box(duration=60.0)
     ustar, grid, box, e = r["ustar"], r["grid"], r["box"], r["e"]
@@ -812,6 +818,19 @@ def turbulent_empty_box():
     rows.append(row("empty box, turbulent inflow: u spectrum at 10 m / Kaimal's, smallest"
                     " ratio over 0.1-2 Hz", worst, ">= 0.5 (within a factor 2)",
                     "Kaimal et al. 1972", worst >= 0.5 and ratio.max() <= 2.0, plot))  # fmt: skip
+    # the coherence of u at 10 m across the wind (magnitude, IEC's is real), 0.1-1 Hz
+    lateral = np.column_stack(
+        [np.interp(uniform, r["time"], r["lateral"][:, i]) for i in range(len(LATERAL))]
+    )
+    for i, distance in enumerate(LATERAL[1:], start=1):
+        f, coh = coherence(lateral[:, 0], lateral[:, i], fs=24.0, nperseg=24 * 8)
+        inside = (f >= 0.1) & (f <= 1.0)
+        error = float(
+            np.mean(np.abs(np.sqrt(coh[inside]) - iec_coherence(f[inside], distance, 8.0)))
+        )
+        rows.append(row(f"empty box, turbulent inflow: u's coherence {distance:g} m across at"
+                        " 10 m, mean |treewind - IEC| over 0.1-1 Hz", error, "<= 0.15",
+                        "IEC 61400-1 (Kaimal model coherence)", error <= 0.15))  # fmt: skip
     return rows
 
 
