@@ -9,10 +9,9 @@ from treewind.kernels.les import (
     EPS_BASE,
     EPS_SLOPE,
     KM_FACTOR,
-    normal_strain_squared,
     subgrid_energy_step,
 )
-from treewind.kernels.turbulence import cell_strain
+from treewind.kernels.turbulence import cell_strain, normal_strain_squared
 from treewind.parameters import default_tke_parameters
 from treewind.physics.closure import friction_velocity
 from treewind.physics.les import inflow_subgrid_energy, level_mixing_length

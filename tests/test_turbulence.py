@@ -329,3 +329,64 @@ def test_tip_paths_are_more_tortuous_with_turbulence(tmp_path):
     with_t, without = _windowed_tortuosity(on), _windowed_tortuosity(off)
     print(f"tip path length / chord over 1 s: {with_t:.3f} with, {without:.3f} without")
     assert with_t > without
+
+
+# --- Durbin's bound in the production (issue 33) -------------------------------------------
+
+
+def bounded_rates(y, q, strain_sq):
+    """[3.1-3.3] with nu_t = C_mu k min(k / eps, T_b), T_b = 0.6 / (sqrt(6) C_mu |S|)."""
+    k, eps = y
+    bound = 0.6 / (np.sqrt(6.0) * C_MU * np.sqrt(strain_sq)) if strain_sq > 0 else np.inf
+    nu = C_MU * k * min(k / eps, bound)
+    production = 2.0 * nu * q
+    return [production - eps, (eps / k) * (C1 * production - C2 * eps)]
+
+
+@pytest.mark.parametrize(
+    ("k0", "eps0", "q", "strain_sq"),
+    [
+        (1.0, 0.1, 4.0, 4.0),  # tau = 10 s above T_b = 0.68 s: bounded from the start
+        (1.0, 5.0, 4.0, 4.0),  # tau = 0.2 s: grows toward the Riccati's 1.7 s, crosses T_b
+        (1.0, 5.0, 4.0, 64.0),  # a stagnation point's normal strains: T_b = 0.17 s
+        (1.0, 5.0, 0.5, 0.5),  # weak shear: crosses later
+        (1.0, 5.0, 4.0, 0.0),  # no strain for the bound: the unbounded step
+    ],
+)
+def test_the_bounded_step_is_the_bounded_equations_solved(k0, eps0, q, strain_sq):
+    """Issue 33: the budget's production takes the momentum's bounded nu_t. The closed
+    form (the Riccati step up to the crossing of T_b, then the bounded regime, linear
+    in tau) against a tight numerical solution of the bounded equations over 2 s; 1e-6
+    relative (the integrator's tolerance 1e-11; the kink at the crossing resolved by
+    the adaptive step)."""
+    from treewind.kernels.turbulence import k_eps_step_bounded
+
+    exact = solve_ivp(lambda _, y: bounded_rates(y, q, strain_sq), (0.0, 2.0), [k0, eps0],
+                      rtol=1e-11, atol=1e-14, method="DOP853").y[:, -1]  # fmt: skip
+    k, eps = k_eps_step_bounded(k0, eps0, q, strain_sq, 2.0, C_MU, C1, C2, 1e-6)
+    assert k == pytest.approx(exact[0], rel=1e-6)
+    assert eps == pytest.approx(exact[1], rel=1e-6)
+
+
+def test_the_bound_acts_at_a_stagnation_point():
+    """Issue 33: Durbin's bound from the full strain. A stagnation flow u = a x, w = -a
+    z has no off-diagonal strain (Q = 0), so a bound from Q alone never acted there,
+    the case it exists for: with S_ij S_ij = 2 a^2 it caps the time scale at
+    0.6 / (sqrt(6) C_mu sqrt(2) a), and nu_t with it."""
+    from treewind.kernels.closure import eddy_viscosity
+    from treewind.physics.closure import full_strain_sq
+
+    a, h, n = 2.0, 0.5, 6
+    x = np.arange(n + 1) * h
+    z = np.arange(n + 1) * h
+    u = a * x[:, None, None] + np.zeros((1, n, n))
+    v = np.zeros((n, n + 1, n))
+    w = -a * z[None, None, :] + np.zeros((n, n, 1))
+    strain = full_strain_sq(u, v, w, h, False, 0.0)
+    np.testing.assert_allclose(strain, 2.0 * a * a, rtol=1e-12)
+    k = np.full((n, n, n), 1.0)
+    eps = np.full((n, n, n), 0.1)  # k / eps = 10 s, far above the bound
+    out = np.empty((n, n, n))
+    eddy_viscosity(k, eps, strain, C_MU, out)
+    bound = 0.6 / (np.sqrt(6.0) * C_MU * np.sqrt(2.0) * a)
+    np.testing.assert_allclose(out, C_MU * 1.0 * bound, rtol=1e-12)

@@ -461,9 +461,11 @@ def windbreak_trees():
 
 #: tree seeds of the Fig. 4.3 comparison (configs/aspen_light_wind*.yaml use seed 1)
 FIG_4_3_SEEDS = (1, 2, 3)
-#: m: the one resampling step of every tip path in Fig. 4.3's comparison (the README's
-#: example; the tips of the light-wind aspen move a few millimetres a frame)
-FIG_4_3_STEP = 0.004
+#: m: the one resampling step of every tip path in Fig. 4.3's comparison: below the
+#: paths without turbulence (the steady light wind moves the tips 0.12 mm in the window,
+#: median; 0.07 mm q1), so that every path has steps at it (at 4 mm none had: no
+#: sinuosity)
+FIG_4_3_STEP = 1e-5
 #: what "exceeds" means there: the median over the tips at least this much higher with
 #: turbulence, and the bootstrap 95% interval of the difference above zero, every seed
 FIG_4_3_MARGIN = 1.2

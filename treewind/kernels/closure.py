@@ -23,8 +23,8 @@ def eddy_viscosity(k, eps, q, c_mu, out):
     """nu_t = C_mu k T at the cell centres, out (nx, ny, nz) m^2/s.
 
     k, eps (nx, ny, nz): the cells' mean k (m^2/s^2) and eps (m^2/s^3); q (nx, ny, nz)
-    1/s^2 the off-diagonal strain sum Q = sum_{i != j} S_ij^2, so S = sqrt(Q) is
-    Durbin's |S| = sqrt(S_ij S_ij) (its shear part). T = min(k / eps, 0.6 / (sqrt(6)
+    1/s^2 the full S_ij S_ij (`physics.closure.full_strain_sq`), so S = sqrt(q) is
+    Durbin's |S|. T = min(k / eps, 0.6 / (sqrt(6)
     C_mu S)): Durbin's (1996) bound on the turbulence time scale, which keeps the
     modelled normal stresses 2k/3 - 2 nu_t S_ii from turning negative in a strong
     strain (a stagnation point, a tree's leading edge), where the plain k^2/eps would

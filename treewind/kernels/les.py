@@ -61,22 +61,6 @@ def subgrid_energy_step(e, s2, rate, length, delta, dt):
 
 
 @njit(cache=True, parallel=True)
-def normal_strain_squared(u, v, w, h, q_shear, out):
-    """S2 = 2 S_ij S_ij (1/s^2) at the cell centres, out (nx, ny, nz): the normal
-    strains S_xx = du/dx (exact on the MAC cell: (u[i+1] - u[i]) / h, and likewise v,
-    w) plus q_shear (nx, ny, nz), the off-diagonal sum Q = sum_{i != j} S_ij^2 of
-    `kernels.turbulence.cell_strain`: S2 = 2 (S_xx^2 + S_yy^2 + S_zz^2) + 2 Q."""
-    nx, ny, nz = out.shape
-    for i in prange(nx):
-        for j in range(ny):
-            for k in range(nz):
-                sxx = (u[i + 1, j, k] - u[i, j, k]) / h
-                syy = (v[i, j + 1, k] - v[i, j, k]) / h
-                szz = (w[i, j, k + 1] - w[i, j, k]) / h
-                out[i, j, k] = 2.0 * (sxx * sxx + syy * syy + szz * szz) + 2.0 * q_shear[i, j, k]
-
-
-@njit(cache=True, parallel=True)
 def advance_subgrid_energy(position, tke, s2, rate, origin, h, dt, e_floor, eps_floor):
     """Every particle's e over dt (`subgrid_energy_step`), in place in tke (n, 2), and
     its eps = C_eps e^(3/2) / l; s2 (n,) 1/s^2 at the particles; rate (nx, ny, nz) 1/s

@@ -95,6 +95,82 @@ def advance_k_eps(tke, q, dt, c_mu, c1, c2, k_floor, eps_floor, production_thres
         tke[p, 1] = max(eps1, eps_floor)
 
 
+@njit(cache=True)
+def durbin_time_scale(strain_sq, c_mu):
+    """T_b = 0.6 / (sqrt(6) C_mu |S|), s, |S| = sqrt(S_ij S_ij) from strain_sq = S_ij S_ij
+    (1/s^2): Durbin's (1996) realizability bound on the turbulence time scale (inf
+    without strain)."""
+    if strain_sq <= 0.0:
+        return np.inf
+    return 0.6 / (np.sqrt(6.0) * c_mu * np.sqrt(strain_sq))
+
+
+@njit(cache=True)
+def _bounded_k_eps_step(k, eps, q, t_bound, dt, c_mu, c1, c2):
+    """(k, eps) after dt with nu_t = C_mu k T_b (the bound acting, tau >= T_b): the
+    production P = 2 C_mu T_b Q k = alpha k is linear in k, and tau = k / eps obeys
+    d tau / dt = a - beta tau, a = C_eps2 - 1, beta = (C_eps1 - 1) alpha: tau =
+    tau_inf + (tau0 - tau_inf) e^(-beta t), tau_inf = a / beta; with d ln k / dt = alpha
+    - 1 / tau, ln(k1 / k0) = alpha t (1 - (C_eps1 - 1) / a) - ln(tau1 / tau0) / a.
+    tau_inf / T_b = 1.57 S_ij S_ij / Q >= 1.57, so tau stays above T_b: the regime
+    holds over the step. Without production (Q = 0) it is the free decay."""
+    a = c2 - 1.0
+    tau = k / eps
+    alpha = 2.0 * c_mu * t_bound * q
+    beta = (c1 - 1.0) * alpha
+    if beta <= 0.0:
+        tau1 = tau + a * dt
+        k1 = k * (tau1 / tau) ** (-1.0 / a)
+        return k1, k1 / tau1
+    tau_inf = a / beta
+    tau1 = tau_inf + (tau - tau_inf) * np.exp(-beta * dt)
+    k1 = k * np.exp(alpha * dt * (1.0 - (c1 - 1.0) / a)) * (tau1 / tau) ** (-1.0 / a)
+    return k1, k1 / tau1
+
+
+@njit(cache=True)
+def k_eps_step_bounded(k, eps, q, strain_sq, dt, c_mu, c1, c2, production_threshold):
+    """`k_eps_step` with the production's nu_t bounded as the momentum's is: nu_t = C_mu
+    k min(tau, T_b), T_b Durbin's (`durbin_time_scale` of the full strain strain_sq =
+    S_ij S_ij, 1/s^2; the production's q = Q, the off-diagonal sum). Exact for frozen
+    strains: the unbounded Riccati step while tau < T_b, up to the time t* at which tau
+    reaches T_b (tau = A tanh(c t + phi): c t* = artanh(T_b / A) - artanh(tau0 / A),
+    when the Riccati's fixed point A lies above T_b), then `_bounded_k_eps_step`."""
+    t_bound = durbin_time_scale(strain_sq, c_mu)
+    tau = k / eps
+    if tau >= t_bound:
+        return _bounded_k_eps_step(k, eps, q, t_bound, dt, c_mu, c1, c2)
+    production = 2.0 * c_mu * q * k * tau
+    if production <= production_threshold * eps or not np.isfinite(t_bound):
+        return k_eps_step(k, eps, q, dt, c_mu, c1, c2, production_threshold)
+    a = c2 - 1.0
+    b = (c1 - 1.0) * c_mu * 2.0 * q
+    big = np.sqrt(a / b)
+    if big <= t_bound:  # the Riccati settles below the bound: it never acts
+        return k_eps_step(k, eps, q, dt, c_mu, c1, c2, production_threshold)
+    crossing = (np.arctanh(t_bound / big) - np.arctanh(tau / big)) / np.sqrt(a * b)
+    if crossing >= dt:
+        return k_eps_step(k, eps, q, dt, c_mu, c1, c2, production_threshold)
+    k1, eps1 = k_eps_step(k, eps, q, crossing, c_mu, c1, c2, production_threshold)
+    return _bounded_k_eps_step(k1, eps1, q, t_bound, dt - crossing, c_mu, c1, c2)
+
+
+@njit(cache=True, parallel=True)
+def advance_k_eps_bounded(
+    tke, q, strain_sq, dt, c_mu, c1, c2, k_floor, eps_floor, production_threshold
+):
+    """`advance_k_eps` with Durbin's bound in the production (`k_eps_step_bounded`):
+    strain_sq (n,) 1/s^2 the full S_ij S_ij at each particle."""
+    for p in prange(tke.shape[0]):
+        k = max(tke[p, 0], k_floor)
+        eps = max(tke[p, 1], eps_floor)
+        k1, eps1 = k_eps_step_bounded(
+            k, eps, q[p], strain_sq[p], dt, c_mu, c1, c2, production_threshold
+        )
+        tke[p, 0] = max(k1, k_floor)
+        tke[p, 1] = max(eps1, eps_floor)
+
+
 # --- strain on the grid -----------------------------------------------------------------
 
 
@@ -146,6 +222,22 @@ def cell_strain(u, v, w, r, y_periodic, h, z0, out):
                 s_xz = 0.5 * (du_dz + dw_dx)
                 s_yz = 0.5 * (dv_dz + dw_dy)
                 out[i, j, k] = 2.0 * (s_xy * s_xy + s_xz * s_xz + s_yz * s_yz)
+
+
+@njit(cache=True, parallel=True)
+def normal_strain_squared(u, v, w, h, q_shear, out):
+    """S2 = 2 S_ij S_ij (1/s^2) at the cell centres, out (nx, ny, nz): the normal
+    strains S_xx = du/dx (exact on the MAC cell: (u[i+1] - u[i]) / h, and likewise v,
+    w) plus q_shear (nx, ny, nz), the off-diagonal sum Q = sum_{i != j} S_ij^2 of
+    `kernels.turbulence.cell_strain`: S2 = 2 (S_xx^2 + S_yy^2 + S_zz^2) + 2 Q."""
+    nx, ny, nz = out.shape
+    for i in prange(nx):
+        for j in range(ny):
+            for k in range(nz):
+                sxx = (u[i + 1, j, k] - u[i, j, k]) / h
+                syy = (v[i, j + 1, k] - v[i, j, k]) / h
+                szz = (w[i, j, k + 1] - w[i, j, k]) / h
+                out[i, j, k] = 2.0 * (sxx * sxx + syy * syy + szz * szz) + 2.0 * q_shear[i, j, k]
 
 
 @njit(cache=True, inline="always")

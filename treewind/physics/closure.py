@@ -5,7 +5,10 @@ dissipation eps of what the grid cannot hold (Selino 2011, §3.1: their Lagrangi
 transport). This module closes the resolved flow with them, every wind step:
 
 1. **Eddy viscosity** nu_t = C_mu k^2 / eps from the cells' particle means, bounded by
-   Durbin's (1996) realizability time scale (`kernels.closure.eddy_viscosity`). Without
+   Durbin's (1996) realizability time scale (`kernels.closure.eddy_viscosity`) of the
+   full strain |S|^2 = S_ij S_ij (`full_strain_sq`: a stagnation point's normal strains
+   too); the budget's production takes the same bounded nu_t
+   (`kernels.turbulence.k_eps_step_bounded`). Without
    the budget (turbulence off) the approaching surface layer's nu_t = kappa u* (z - d)
    stands in (log profiles; none otherwise), so the mean flow keeps its closure.
 2. **Momentum diffusion** d u / dt = div(nu_t grad u) on the faces, before the
@@ -69,7 +72,7 @@ from treewind.kernels.closure import (
     scale_particle_tke,
 )
 from treewind.kernels.threads import threads_for
-from treewind.kernels.turbulence import cell_strain
+from treewind.kernels.turbulence import cell_strain, normal_strain_squared
 from treewind.units import AIR_DENSITY, VON_KARMAN
 
 #: Largest dt nu / h^2 of one explicit diffusion substep (the 3D bound is 1/6).
@@ -166,6 +169,20 @@ def pair_viscosity(
     return out
 
 
+def full_strain_sq(u, v, w, h: float, y_periodic: bool, z0: float) -> np.ndarray:
+    """(nx, ny, nz) 1/s^2: S_ij S_ij at the cell centres, normal strains and shear
+    (`kernels.turbulence.cell_strain` at r = 1, with its log-wall z0, and
+    `normal_strain_squared`): Durbin's |S|^2."""
+    shear = np.empty((u.shape[0] - 1,) + u.shape[1:])
+    with threads_for("cell_strain", shear.size):
+        cell_strain(u, v, w, 1, y_periodic, h, z0, shear)
+    out = np.empty_like(shear)
+    with threads_for("cell_strain", shear.size):
+        normal_strain_squared(u, v, w, h, shear, out)
+    out *= 0.5
+    return out
+
+
 def horizontal_speeds(u1: np.ndarray, v1: np.ndarray, y_periodic: bool):
     """The horizontal speed sqrt(u^2 + v^2) at the u faces (nx + 1, ny) and at the v
     faces (nx, ny + 1) of one layer, the other component the mean of the four faces
@@ -242,9 +259,7 @@ class SubgridClosure:
             out[:] = (VON_KARMAN * ustar * height)[None, None, :]
             return out
         cells = flip.cell_tke()
-        q = np.empty(flip.shape)
-        with threads_for("cell_strain", q.size):
-            cell_strain(flip.u, flip.v, flip.w, 1, flip.y_periodic, flip.h, self.wall_z0(flip), q)
+        q = full_strain_sq(flip.u, flip.v, flip.w, flip.h, flip.y_periodic, self.wall_z0(flip))
         with threads_for("eddy_viscosity", q.size):
             eddy_viscosity(
                 np.ascontiguousarray(cells[..., 0]), np.ascontiguousarray(cells[..., 1]), q,

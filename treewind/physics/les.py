@@ -39,11 +39,10 @@ from treewind.kernels.les import (
     KM_FACTOR,
     WALL_LENGTH,
     advance_subgrid_energy,
-    normal_strain_squared,
     scale_subgrid_energy,
 )
 from treewind.kernels.threads import threads_for
-from treewind.kernels.turbulence import cell_strain, sample_cells
+from treewind.kernels.turbulence import cell_strain, normal_strain_squared, sample_cells
 from treewind.physics.closure import SubgridClosure, friction_velocity, substeps
 from treewind.units import VON_KARMAN
 

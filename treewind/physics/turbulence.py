@@ -24,11 +24,13 @@ from treewind.kernels.threads import threads_for
 from treewind.kernels.turbulence import (
     advance_arboreal,
     advance_k_eps,
+    advance_k_eps_bounded,
     cell_strain,
     particle_cells,
     sample_cells,
     strain_from_particles,
 )
+from treewind.physics.closure import full_strain_sq
 from treewind.state import ArborealState
 from treewind.units import VON_KARMAN
 
@@ -116,8 +118,24 @@ def particle_strain(flip, params: TkeParameters) -> np.ndarray:
 
 
 def advance_aeolian(flip, params: TkeParameters, dt: float) -> None:
-    """Stage 4: every particle's (k, eps) over dt, in place in flip.tke (n, 2)."""
+    """Stage 4: every particle's (k, eps) over dt, in place in flip.tke (n, 2). With the
+    closure (k-epsilon as the sub-grid model), the production's nu_t is bounded as the
+    momentum's is, by Durbin's time scale of the full strain at the particle (issue 33:
+    before, the budget produced with the unbounded nu_t); without it, the thesis's."""
     q = particle_strain(flip, params)
+    if flip.closure is not None:
+        cells = full_strain_sq(
+            flip.u, flip.v, flip.w, flip.h, flip.y_periodic, flip.closure.wall_z0(flip)
+        )
+        strain_sq = np.empty(len(q))
+        with threads_for("sample_cells", len(q)):
+            sample_cells(cells, flip.position, flip.origin, flip.h, flip.y_periodic, strain_sq)
+        with threads_for("k_eps", len(q)):
+            advance_k_eps_bounded(
+                flip.tke, q, strain_sq, dt, params.c_mu, params.c_eps1, params.c_eps2,
+                params.k_floor, params.eps_floor, PRODUCTION_THRESHOLD,
+            )  # fmt: skip
+        return
     with threads_for("k_eps", len(q)):
         advance_k_eps(
             flip.tke,
