@@ -300,6 +300,25 @@ def windbreak():
     ]  # fmt: skip
 
 
+def canopy_les():
+    """Issue 33's canopy rows: the canopy case in a turbulent inflow with the LES closure
+    (validation/canopy_flow.py, `turbulent=True`), 8 m across."""
+    from canopy_flow import attenuation_coefficient, canopy_profile, reference_band
+
+    low, high = reference_band()
+    z, u, _, turbulence = canopy_profile(steps=700, turbulent=True, width=8.0)
+    a = attenuation_coefficient(z, u)
+    src = "Raupach, Finnigan & Brunet 1996"
+    return [
+        row("canopy in a turbulent inflow (LES): top sigma_u / u* (resolved + sub-grid 2e/3)",
+            turbulence["sigma_u"], "1.6-2.4", src, 1.6 <= turbulence["sigma_u"] <= 2.4),
+        row("canopy in a turbulent inflow (LES): top k / u*^2 (resolved + sub-grid)",
+            turbulence["k"], "2-6", src, 2.0 <= turbulence["k"] <= 6.0),
+        row("canopy in a turbulent inflow (LES): attenuation coefficient a", a,
+            f"{low:.2f}-{high:.2f}", "Harman & Finnigan 2007", low <= a <= high),
+    ]  # fmt: skip
+
+
 def canopy_profile():
     from canopy_flow import (
         BETA_BAND,
@@ -883,6 +902,7 @@ SLOW = (
     preset_releases,
     turbulent_empty_box,
     demo_gusts_stem_motion,
+    canopy_les,
 )
 
 
