@@ -197,9 +197,10 @@ def inflow_box(config: TreewindConfig) -> InflowBox | None:
     cell = inflow.cell or d.cell
     lx, ly, lz = d.size
     flip = w.model == "flip"
-    n2, n3 = fft_size(ly / cell), fft_size(lz / cell)
     if flip:  # the FLIP box's own cells across (periodic) and up (ground to lid)
         n2, n3 = max(2, round(ly / cell)), max(2, round(lz / cell))
+    else:
+        n2, n3 = fft_size(ly / cell), fft_size(lz / cell)
     n1 = fft_size(max(INFLOW_LENGTH, 4.0 * lx) / cell)
     made = n2 * n3 * (2 if flip else 1)  # the walls' box is made twice as tall
     if n1 * made > MAX_INFLOW_CELLS:

@@ -15,6 +15,7 @@ import numpy as np
 from scipy.signal import welch
 
 from treewind.io.cache import open_run
+from treewind.trees.measures import trunk_path
 
 
 @dataclass(frozen=True)
@@ -48,19 +49,6 @@ class StemSpectrum:
         return float(np.polyfit(np.log(self.frequency[inside]), np.log(p[inside]), 1)[0])
 
 
-def trunk_top_segment(parent: np.ndarray, order: np.ndarray, radius: np.ndarray, root: int):
-    """The last trunk segment above `root`: each step the thickest child of order 0."""
-    children: dict[int, list[int]] = {}
-    for i, p in enumerate(parent.tolist()):
-        children.setdefault(p, []).append(i)
-    here = root
-    while True:
-        kids = [c for c in children.get(here, []) if order[c] == 0]
-        if not kids:
-            return here
-        here = max(kids, key=lambda c: radius[c])
-
-
 def stem_spectra(run: Path, skip: float = 4.0, segment: float = 8.0) -> list[StemSpectrum]:
     """Each tree's `StemSpectrum` from a run folder's cache, the first `skip` seconds
     (the wind's start) left out."""
@@ -69,10 +57,8 @@ def stem_spectra(run: Path, skip: float = 4.0, segment: float = 8.0) -> list[Ste
     fps = float(cache.fps)
     first = topology["tree_first"]
     tops = [
-        trunk_top_segment(
-            topology["segment_parent"], topology["segment_order"],
-            topology["segment_radius_base"], int(first[t]),
-        )
+        int(trunk_path(topology["segment_parent"], topology["segment_order"],
+                       topology["segment_radius_base"], int(first[t]))[-1])
         for t in range(len(first) - 1)
     ]  # fmt: skip
     tips, moments, times = [], [], []

@@ -22,6 +22,8 @@ C_eps e^(3/2) / l, kept beside e for the segments, slices and noise.
 import numpy as np
 from numba import njit, prange
 
+from treewind.kernels.closure import _cell_of
+
 #: K_m = KM_FACTOR l sqrt(e) [Deardorff 1980]
 KM_FACTOR = 0.1
 #: C_eps = EPS_BASE + EPS_SLOPE l / Delta [Deardorff 1980]
@@ -68,9 +70,7 @@ def advance_subgrid_energy(position, tke, s2, rate, origin, h, dt, e_floor, eps_
     height (the grid's levels, as the viscosity uses them); Delta = h."""
     nx, ny, nz = rate.shape
     for p in prange(position.shape[0]):
-        i = min(max(int(np.floor((position[p, 0] - origin[0]) / h)), 0), nx - 1)
-        j = min(max(int(np.floor((position[p, 1] - origin[1]) / h)), 0), ny - 1)
-        k = min(max(int(np.floor((position[p, 2] - origin[2]) / h)), 0), nz - 1)
+        i, j, k = _cell_of(position, p, origin, h, nx, ny, nz)
         length = mixing_length((k + 0.5) * h, h)
         e1 = subgrid_energy_step(max(tke[p, 0], e_floor), s2[p], rate[i, j, k], length, h, dt)
         e1 = max(e1, e_floor)
@@ -84,9 +84,7 @@ def scale_subgrid_energy(position, tke, origin, h, ratio, e_floor, eps_floor):
     grid), in place in tke (n, 2), and eps with it as e^(3/2) (eps is e's function)."""
     nx, ny, nz = ratio.shape
     for p in prange(position.shape[0]):
-        i = min(max(int(np.floor((position[p, 0] - origin[0]) / h)), 0), nx - 1)
-        j = min(max(int(np.floor((position[p, 1] - origin[1]) / h)), 0), ny - 1)
-        k = min(max(int(np.floor((position[p, 2] - origin[2]) / h)), 0), nz - 1)
+        i, j, k = _cell_of(position, p, origin, h, nx, ny, nz)
         r = ratio[i, j, k]
         e1 = max(tke[p, 0] * r, e_floor)
         tke[p, 1] = max(tke[p, 1] * (e1 / tke[p, 0]) ** 1.5, eps_floor)

@@ -169,6 +169,21 @@ def pair_viscosity(
     return out
 
 
+def diffuse_cells(field, diffusivity, dt: float, h: float, y_periodic: bool,
+                  top_ratio: float = 1.0) -> None:  # fmt: skip
+    """dt of d f / dt = div(D grad f) on a cell field f (nx, ny, nz), in place: explicit
+    substeps of `kernels.closure.cell_diffusion` (`substeps`: dt D / h^2 <= 0.15 each);
+    diffusivity D (nx, ny, nz) m^2/s; top_ratio the sky's ghost value over the top
+    cell's (1: no flux)."""
+    n = substeps(dt, h, float(diffusivity.max()))
+    scale = dt / n / h**2
+    change = np.empty_like(field)
+    for _ in range(n):
+        with threads_for("closure_cells", field.size):
+            cell_diffusion(field, diffusivity, y_periodic, top_ratio, scale, change)
+        field += change
+
+
 def full_strain_sq(u, v, w, h: float, y_periodic: bool, z0: float) -> np.ndarray:
     """(nx, ny, nz) 1/s^2: S_ij S_ij at the cell centres, normal strains and shear
     (`kernels.turbulence.cell_strain` at r = 1, with its log-wall z0, and
@@ -321,14 +336,7 @@ class SubgridClosure:
         eps_ratio = z_top / (z_top + flip.h) if log_layer else 1.0
         for index, sigma, top in ((0, q.sigma_k, 1.0), (1, q.sigma_eps, eps_ratio)):
             field = np.ascontiguousarray(cells[..., index])
-            diffusivity = nu / sigma
-            n = substeps(dt, flip.h, float(diffusivity.max()))
-            scale = dt / n / flip.h**2
-            change = np.empty_like(field)
-            for _ in range(n):
-                with threads_for("closure_cells", field.size):
-                    cell_diffusion(field, diffusivity, flip.y_periodic, top, scale, change)
-                field += change
+            diffuse_cells(field, nu / sigma, dt, flip.h, flip.y_periodic, top)
             cells[..., index] = field
         ratio = cells / before
         with threads_for("scale_particle_tke", flip.particle_count):

@@ -198,9 +198,14 @@ class FlipWind(Wind):
         self.grid_exchange = GridExchange(self.origin, h, self.shape, self.y_periodic)
         self._exchange_points = None  # the drag points of the current wind step
         self.momentum_lost = np.zeros(3)
-        self._inflow_faces = None  # the inflow face's points, made at the first use
         self.rng = np.random.default_rng(params.seed)
         self._cell_z = self.origin[2] + (np.arange(nz) + 0.5) * h
+        if inflow is not None:  # (ny nz, 3) m: the inflow face's u faces, where it is read
+            y = self.origin[1] + (np.arange(ny) + 0.5) * h
+            yy, zz = np.meshgrid(y, self._cell_z, indexing="ij")
+            self._inflow_faces = np.column_stack(
+                [np.full(yy.size, self.origin[0]), yy.ravel(), zz.ravel()]
+            )
         # fill the box: jittered particles with the inflow profile, and the grid from them
         fields = {"position": (3,), "velocity": (3,)}
         if self.apic:
@@ -377,12 +382,6 @@ class FlipWind(Wind):
         if self.turbulent_inflow is None:
             self.u[0, :, :] = self.inflow(self._cell_z, t)[:, 0][None, :]
         else:
-            if self._inflow_faces is None:  # (ny nz, 3) m: the inflow face's u faces
-                y = self.origin[1] + (np.arange(ny) + 0.5) * self.h
-                yy, zz = np.meshgrid(y, self._cell_z, indexing="ij")
-                self._inflow_faces = np.column_stack(
-                    [np.full(yy.size, self.origin[0]), yy.ravel(), zz.ravel()]
-                )
             gusts = self.turbulent_inflow.velocity(self._inflow_faces, t)[:, 0]
             mean = self.inflow(self._cell_z, t)[:, 0][None, :]
             self.u[0, :, :] = mean + gusts.reshape(ny, nz)

@@ -32,7 +32,6 @@ Arrays: cell fields (nx, ny, nz); particles' tke (n, 2) [e m^2/s^2, eps m^2/s^3]
 
 import numpy as np
 
-from treewind.kernels.closure import cell_diffusion
 from treewind.kernels.les import (
     EPS_BASE,
     EPS_SLOPE,
@@ -42,8 +41,13 @@ from treewind.kernels.les import (
     scale_subgrid_energy,
 )
 from treewind.kernels.threads import threads_for
-from treewind.kernels.turbulence import cell_strain, normal_strain_squared, sample_cells
-from treewind.physics.closure import SubgridClosure, friction_velocity, substeps
+from treewind.kernels.turbulence import sample_cells
+from treewind.physics.closure import (
+    SubgridClosure,
+    diffuse_cells,
+    friction_velocity,
+    full_strain_sq,
+)
 from treewind.units import VON_KARMAN
 
 
@@ -62,7 +66,7 @@ def inflow_subgrid_energy(
     z = np.asarray(z, dtype=np.float64)
     out = np.empty((len(z), 2))
     out[:, 0], out[:, 1] = params.k_floor, params.eps_floor
-    length = np.minimum(delta, WALL_LENGTH * np.maximum(z, 1e-6))
+    length = level_mixing_length(np.maximum(z, 1e-6), delta)
     c_eps = EPS_BASE + EPS_SLOPE * length / delta
     ustar = friction_velocity(profile, speed)
     e = np.full(len(z), cut)
@@ -90,14 +94,8 @@ class DeardorffClosure(SubgridClosure):
     def advance_tke(self, flip, nu: np.ndarray, dt: float) -> None:
         """Steps 2 and 3 on the particles' e over dt; nu (nx, ny, nz) the step's K_m."""
         p = flip.params.tke
-        shear = np.empty(flip.shape)
-        with threads_for("cell_strain", shear.size):
-            cell_strain(
-                flip.u, flip.v, flip.w, 1, flip.y_periodic, flip.h, self.wall_z0(flip), shear
-            )
-        s2_cells = np.empty(flip.shape)
-        with threads_for("cell_strain", shear.size):
-            normal_strain_squared(flip.u, flip.v, flip.w, flip.h, shear, s2_cells)
+        z0 = self.wall_z0(flip)
+        s2_cells = 2.0 * full_strain_sq(flip.u, flip.v, flip.w, flip.h, flip.y_periodic, z0)
         s2 = np.empty(flip.particle_count)
         with threads_for("sample_cells", len(s2)):
             sample_cells(s2_cells, flip.position, flip.origin, flip.h, flip.y_periodic, s2)
@@ -121,14 +119,7 @@ class DeardorffClosure(SubgridClosure):
         p = flip.params.tke
         field = np.ascontiguousarray(flip.cell_tke()[..., 0])
         before = field.copy()
-        diffusivity = 2.0 * nu
-        n = substeps(dt, flip.h, float(diffusivity.max()))
-        scale = dt / n / flip.h**2
-        change = np.empty_like(field)
-        for _ in range(n):
-            with threads_for("closure_cells", field.size):
-                cell_diffusion(field, diffusivity, flip.y_periodic, 1.0, scale, change)
-            field += change
+        diffuse_cells(field, 2.0 * nu, dt, flip.h, flip.y_periodic)
         ratio = field / before
         with threads_for("scale_particle_tke", flip.particle_count):
             scale_subgrid_energy(

@@ -238,15 +238,12 @@ def mann_box(
     whole, cut = np.zeros(3), np.zeros(3)
     if grid_cell is not None:
         for a in range(n1):  # plane by plane: no (n1, n2, n3/2+1) temporaries
-            power = twice * np.abs(spectra[0][a]) ** 2
-            whole[0] += power.sum()
             beyond = k1[a] ** 2 + k2**2 + k3**2 > (np.pi / (2.0 * grid_cell)) ** 2
             # the particle-to-grid hat's filter, taken out of what is kept
             gain = 1.0 / particle_grid_filter(k1[a], k2, k3, grid_cell)
             for i in range(3):
                 power = twice * np.abs(spectra[i][a]) ** 2
-                if i:
-                    whole[i] += power.sum()
+                whole[i] += power.sum()
                 cut[i] += power[beyond].sum()
                 spectra[i][a][beyond] = 0.0
                 spectra[i][a] *= gain

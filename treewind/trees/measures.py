@@ -157,13 +157,19 @@ def stems_per_order(tree: TreeModel) -> np.ndarray:
 def trunk_segments(tree: TreeModel) -> np.ndarray:
     """The trunk from the root up, (k,) int: each step the thickest child of the trunk's
     order (0), while there is one."""
-    parent, order = tree.segment_parent, tree.segment_order
+    root = int(np.flatnonzero(tree.segment_parent < 0)[0])
+    return trunk_path(tree.segment_parent, tree.segment_order, tree.segment_radius_base, root)
+
+
+def trunk_path(parent: np.ndarray, order: np.ndarray, radius: np.ndarray, root: int):
+    """`trunk_segments` from the arrays of a tree or a stand (parent, order, base radius
+    (m,), indices into them) starting at `root`: (k,) int."""
     children: dict[int, list[int]] = {}
     for i, p in enumerate(parent.tolist()):
         children.setdefault(p, []).append(i)
-    path = [int(np.flatnonzero(parent < 0)[0])]
+    path = [int(root)]
     while True:
         kids = [c for c in children.get(path[-1], []) if order[c] == 0]
         if not kids:
             return np.array(path)
-        path.append(max(kids, key=lambda c: tree.segment_radius_base[c]))
+        path.append(max(kids, key=lambda c: radius[c]))
