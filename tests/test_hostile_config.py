@@ -12,8 +12,8 @@ from hostile import assert_refused
 
 import treewind.simulation  # noqa: F401  (imported here: a case times its refusal, not numba's import)
 from treewind.cli import cli
-from treewind.config.yaml_errors import MAX_YAML_BYTES, MAX_YAML_DEPTH
 from treewind.sweep.spec import MAX_SWEEP_RUNS
+from treewind.yamlio import MAX_YAML_BYTES, MAX_YAML_DEPTH
 
 TREE = "{source: weberpenn, species: quaking_aspen}"
 

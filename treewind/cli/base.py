@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 
 from treewind import __version__
-from treewind.errors import TreewindInputError
+from treewind.errors import TreewindInputError, short
 from treewind.kernels import threads
 
 
@@ -40,8 +40,6 @@ def _os_error_message(exc: OSError) -> str:
     """One line for a file-system error. Writing below a path whose parent is a file
     fails with "File exists" (mkdir) or "Not a directory" (open): name that file. A
     path is quoted as a short excerpt (a 300 kB name fails with "File name too long")."""
-    from treewind.config.yaml_errors import short
-
     name = short(str(exc.filename), PATH_CHARS) if exc.filename else None
     if isinstance(exc, FileExistsError | NotADirectoryError) and exc.filename:
         in_the_way = _file_in_the_way(exc.filename)

@@ -3,6 +3,7 @@
 import click
 
 from treewind.cli.base import InputError, cli, reports_input_errors
+from treewind.errors import excerpt, short
 
 # --- treewind sweep -----------------------------------------------------------------
 
@@ -58,7 +59,6 @@ def sweep(sweep_file, out_dir, scheduler, workers, threads_per_run, resume, dry_
       treewind sweep configs/sweep_example.yaml --resume
       treewind sweep study.yaml --scheduler tcp://head:8786 -o /shared/study
     """
-    from treewind.config.yaml_errors import excerpt, short
     from treewind.sweep.engine import local_layout, prepare, run_sweep
 
     if scheduler is not None and workers is not None:

@@ -10,7 +10,7 @@ from typing import Literal
 from pydantic import Field, field_validator
 
 from treewind.config.base import FsPath, StrictModel
-from treewind.config.yaml_errors import excerpt
+from treewind.errors import excerpt
 
 # --- output -------------------------------------------------------------------------
 

@@ -21,8 +21,9 @@ from treewind.config.wind import (
     WindConfig,
     noise_problems,
 )
-from treewind.config.yaml_errors import read_yaml_file, validate_yaml
+from treewind.config.yaml_errors import validate_yaml
 from treewind.errors import TreewindInputError
+from treewind.yamlio import read_yaml_file
 
 # --- the whole file -----------------------------------------------------------------
 

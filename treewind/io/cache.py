@@ -39,6 +39,7 @@ import numpy as np
 
 from treewind.errors import TreewindInputError
 from treewind.io.atomic import atomic_path
+from treewind.yamlio import load_yaml_file
 
 #: Static arrays of topology.npz, with shape, dtype and unit (m segments, l leaves, t trees).
 TOPOLOGY_KEYS = {
@@ -495,8 +496,6 @@ class Run:
         path = self.dir / "config.resolved.yaml"
         if not path.is_file():
             return {}
-        from treewind.config.yaml_errors import load_yaml_file
-
         data = load_yaml_file(path, TreewindInputError, "run's resolved config")
         if data is not None and not isinstance(data, dict):
             raise TreewindInputError(f"{path}: holds a {type(data).__name__}, not a mapping.")

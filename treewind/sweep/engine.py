@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from treewind.config import ConfigError
-from treewind.config.yaml_errors import excerpt, short
+from treewind.errors import excerpt, short
 from treewind.io.atomic import atomic_path
 from treewind.sweep.spec import (
     RunSpec,

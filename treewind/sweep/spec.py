@@ -40,15 +40,9 @@ from pydantic import Field, field_validator
 
 from treewind.config import StrictModel, TreewindConfig, parse_config
 from treewind.config.base import FsPath
-from treewind.config.yaml_errors import (
-    excerpt,
-    format_problems,
-    load_yaml_with_lines,
-    read_yaml_file,
-    short,
-    validate_yaml,
-)
-from treewind.errors import TreewindInputError
+from treewind.config.yaml_errors import validate_yaml
+from treewind.errors import TreewindInputError, excerpt, short
+from treewind.yamlio import format_problems, load_yaml_with_lines, read_yaml_file
 
 #: Most runs of one sweep: each is validated before the first starts, and each runs
 #: for minutes; a larger study is several sweeps.

@@ -22,6 +22,7 @@ from treewind.trees.leaves import (
 )
 from treewind.trees.measures import rest_pose
 from treewind.trees.wood import WoodMaterial, green_density
+from treewind.yamlio import load_yaml_file
 
 #: Bundled Weber & Penn species presets (YAML, written from the paper's Table 1).
 PRESET_DIR = Path(__file__).resolve().parents[2] / "samples" / "trees"
@@ -61,8 +62,6 @@ def available_presets() -> list[str]:
 
 def read_preset(path: Path) -> dict:
     """The `params` mapping of a Weber-Penn YAML preset or parameter file."""
-    from treewind.config.yaml_errors import load_yaml_file  # (treewind.config imports us)
-
     data = load_yaml_file(path, TreewindInputError, "Weber-Penn parameter file")
     params = data.get("params", data) if isinstance(data, dict) else None
     if not isinstance(params, dict):
@@ -79,8 +78,6 @@ def preset_wood(species: str | None) -> dict:
     (Pa) and specific gravity [Wood Handbook], Huber value (m^2/m^2), anchorage class."""
     if species is None:
         return {}
-    from treewind.config.yaml_errors import load_yaml_file  # (treewind.config imports us)
-
     path = PRESET_DIR / f"{species}.yaml"
     if not path.is_file():
         return {}
