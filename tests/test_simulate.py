@@ -225,6 +225,40 @@ def test_resume_refuses_another_config(tmp_path):
         Simulation(other, tmp_path).run(resume=True)
 
 
+def test_resume_names_the_first_key_that_differs(tmp_path):
+    Simulation(small_config(tmp_path, frames=2), tmp_path).run()
+    faster = SMALL.format(frames=2, out=tmp_path).replace("speed: 6", "speed: 7")
+    from treewind.errors import TreewindInputError
+
+    with pytest.raises(TreewindInputError, match=r"first at wind\.event\[1\]\.speed"):
+        Simulation(parse_config(faster), tmp_path).run(resume=True)
+
+
+@pytest.mark.parametrize("how", ["moved", "copied"])
+def test_a_moved_or_copied_run_folder_resumes(reference_run, tmp_path, how):
+    """Issue 35, item 2: output.dir places a run, it does not define it. A run stopped
+    after frame 5, its folder moved (or copied) elsewhere, resumes there with -o to the
+    uninterrupted run's bits; its config.resolved.yaml then names the new folder.
+    Before, the resolved config's output.dir made --resume refuse: "config differs"."""
+    import shutil
+
+    first, there = tmp_path / "first", tmp_path / "elsewhere" / "run"
+    config = tmp_path / "run.yaml"
+    config.write_text(SMALL.format(frames=12, out=first))
+    runner = CliRunner()
+    started = runner.invoke(cli, ["simulate", str(config), "--frames", "5"])
+    assert started.exit_code == 0, started.output
+    there.parent.mkdir()
+    (shutil.move if how == "moved" else shutil.copytree)(first, there)
+    resumed = runner.invoke(cli, ["simulate", str(config), "-o", str(there), "--resume"])
+    assert resumed.exit_code == 0, resumed.output
+    assert "differs" not in resumed.output
+    for a, b in zip(frames_of(reference_run), frames_of(there), strict=True):
+        for key in FRAME_KEYS:
+            assert np.array_equal(a[key], b[key]), key
+    assert str(there) in (there / "config.resolved.yaml").read_text()
+
+
 def test_cache_every_n_frames(reference_run, tmp_path):
     """output.cache.every: frames written on schedule (and the last), same values."""
     text = SMALL.format(frames=12, out=tmp_path).replace(

@@ -29,8 +29,14 @@ from typing import NamedTuple
 import numpy as np
 
 from treewind.clock import StageClock
-from treewind.config import TreewindConfig, dump_resolved, event_peak_speed, noise_band
-from treewind.errors import TreewindInputError
+from treewind.config import (
+    TreewindConfig,
+    dump_resolved,
+    event_peak_speed,
+    noise_band,
+    results_difference,
+)
+from treewind.errors import TreewindInputError, short
 from treewind.guard import RunawayGuard, SimulationError
 from treewind.io import cache, writers
 from treewind.io.atomic import atomic_path
@@ -63,6 +69,7 @@ from treewind.physics.wind import PrescribedWind
 from treewind.plan import check_drag_points, check_run_size, make_plan
 from treewind.scene import build_stand, check_trees_in_domain
 from treewind.state import FrameLoads, NoiseState, SimState
+from treewind.yamlio import load_yaml_file
 
 __all__ = ["Simulation", "SimulationError"]
 
@@ -412,11 +419,18 @@ class Simulation:
                 f"{self.out_dir}: no run to resume here"
                 " (no config.resolved.yaml); run without --resume."
             )
-        if resolved.read_bytes() != dump_resolved(self.config).encode():
+        # what defines the results, not where they are written: a run folder moved or
+        # copied elsewhere resumes (its output.dir is then this one, `_restore`)
+        if resolved.read_bytes() == dump_resolved(self.config).encode():
+            return
+        key = results_difference(
+            load_yaml_file(resolved, TreewindInputError, "run's resolved config"), self.config
+        )
+        if key is not None:
             raise TreewindInputError(
                 f"{self.out_dir}: the config differs from the one this run was started with"
-                f" ({resolved}); resuming would mix two runs. Use the same config, or start"
-                " again in another folder."
+                f" ({resolved}; first at {short(key)}); resuming would mix two runs. Use the"
+                " same config, or start again in another folder."
             )
 
     def _cache_sizes(self) -> dict[str, int]:
@@ -449,6 +463,11 @@ class Simulation:
     def _restore(self, point: "ResumePoint") -> int:
         """Continue from `point` (`resume_point`); the frame it follows."""
         self._remove_leftovers()
+        resolved = self.out_dir / "config.resolved.yaml"
+        if resolved.read_bytes() != dump_resolved(self.config).encode():
+            # the same results placed elsewhere (a moved or copied folder): say where now
+            with atomic_path(resolved) as tmp:
+                tmp.write_text(dump_resolved(self.config))
         if point.rewrite_topology:
             cache.write_topology(self.out_dir, writers.topology_arrays(self))
         if point.state is not None:

@@ -34,6 +34,7 @@ from treewind.config.run import (
     load_config,
     noise_band,
     parse_config,
+    results_difference,
 )
 from treewind.config.time_domain import MAX_CELLS, DomainConfig, TimeConfig
 from treewind.config.trees import (
@@ -106,4 +107,5 @@ __all__ = [
     "dump_resolved",
     "load_config",
     "parse_config",
+    "results_difference",
 ]

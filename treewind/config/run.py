@@ -191,3 +191,54 @@ def parse_config(
 def dump_resolved(config: TreewindConfig) -> str:
     """The config with every default filled in, as YAML."""
     return yaml.safe_dump(config.model_dump(mode="json"), sort_keys=False, default_flow_style=False)
+
+
+#: Keys of a resolved config that say where a run is written, not what it computes: a
+#: run folder moved or copied elsewhere (and so its output.dir) is still the same run.
+PLACEMENT_KEYS = (("output", "dir"),)
+
+
+def results_config(data: dict) -> dict:
+    """The resolved config `data` (a mapping, as `dump_resolved` writes it) without its
+    `PLACEMENT_KEYS`: what defines a run's results."""
+    out = dict(data)
+    for path in PLACEMENT_KEYS:
+        node = out
+        for key in path[:-1]:
+            if not isinstance(node.get(key), dict):
+                break
+            node[key] = node = dict(node[key])
+        else:
+            node.pop(path[-1], None)
+    return out
+
+
+def results_difference(recorded: object, config: TreewindConfig) -> str | None:
+    """None when the resolved config `recorded` (a run's config.resolved.yaml, loaded)
+    defines the same results as `config`; else the dotted key of the first difference
+    ('wind.event[0].speed', or '(top level)' when `recorded` is not a mapping)."""
+    if not isinstance(recorded, dict):
+        return "(top level)"
+    current = config.model_dump(mode="json")
+    return _first_difference(results_config(recorded), results_config(current), "")
+
+
+def _first_difference(a: object, b: object, where: str) -> str | None:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for key in list(a) + [k for k in b if k not in a]:
+            here = f"{where}.{key}" if where else str(key)
+            if key not in a or key not in b:
+                return here
+            found = _first_difference(a[key], b[key], here)
+            if found:
+                return found
+        return None
+    if isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            return where or "(top level)"
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            found = _first_difference(x, y, f"{where}[{i}]")
+            if found:
+                return found
+        return None
+    return None if a == b else (where or "(top level)")

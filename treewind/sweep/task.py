@@ -55,17 +55,21 @@ def run_task(task: dict) -> dict:
         threads = max(1, min(int(task.get("numba_threads") or 1), numba.config.NUMBA_NUM_THREADS))
         numba.set_num_threads(threads)
         record["numba_threads"] = threads
-        from treewind.config import dump_resolved
+        from treewind.config import results_difference
+        from treewind.errors import TreewindInputError
         from treewind.simulation import Simulation
         from treewind.sweep.spec import validate_run
+        from treewind.yamlio import load_yaml_file
 
         config = validate_run(task["config_text"], run_dir / "config.yaml", Path(task["base_dir"]))
         resolved = run_dir / "config.resolved.yaml"
-        resume = (
-            run_state(run_dir) == "partial"
-            and resolved.is_file()
-            and resolved.read_text() == dump_resolved(config)
-        )
+        resume = run_state(run_dir) == "partial" and resolved.is_file()
+        if resume:  # the same results (the sweep's folder may have been moved)
+            try:
+                recorded = load_yaml_file(resolved, TreewindInputError, "resolved config")
+                resume = results_difference(recorded, config) is None
+            except TreewindInputError:
+                resume = False
         if not resume:
             _clear(run_dir)
         record["resumed"] = resume
