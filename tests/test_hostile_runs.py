@@ -11,6 +11,7 @@ made per module; each case damages a copy of it.
 
 import io
 import shutil
+import struct
 import zipfile
 
 import numpy as np
@@ -76,6 +77,18 @@ def truncated(path):
 
 def emptied(path):
     path.write_bytes(b"")
+
+
+def flipped_inside(path):
+    """One byte of an array's data changed, the zip directory and the headers intact
+    (issue 35, item 3: before, such a frame passed --resume's check)."""
+    with zipfile.ZipFile(path) as archive:
+        info = archive.getinfo("joint_rotation.npy")
+    data = bytearray(path.read_bytes())
+    name_and_extra = struct.unpack("<HH", data[info.header_offset + 26 : info.header_offset + 30])
+    start = info.header_offset + 30 + sum(name_and_extra)  # the member's bytes
+    data[start + info.file_size - 5] ^= 0xFF  # inside the last float, past the npy header
+    path.write_bytes(bytes(data))
 
 
 def random_bytes(path):
@@ -320,6 +333,24 @@ def test_resume_rewrites_a_damaged_or_missing_frame_before_the_checkpoint(
     assert result.exit_code == 0, result.output
     assert fragment in result.output and "redoing the run from frame 1" in result.output
     assert_same_frames(before, run_dir)
+
+
+def test_resume_finds_a_frame_damaged_inside_and_redoes_the_run(tmp_path):
+    """Issue 35, item 3: a kept frame with one byte changed inside an array, its zip
+    directory and headers intact, is found (its CRC-32) and the run redone to the same
+    bits. The whole aspen, so that the array is larger than what reading its header
+    pulls in (4 kB: for the small run above that read checked the CRC by chance)."""
+    out = tmp_path / "run"
+    text = CONFIG.format(out=out).replace("frames: 10", "frames: 4")
+    text = text.replace("    params: {Levels: 2, 1Branches: 4, Leaves: 2}\n", "")
+    assert Simulation(parse_config(text), out).run() == 4
+    before = frame_arrays(out)
+    flipped_inside(out / "cache" / "frame.0002.npz")
+    result = invoke(["simulate", out / "config.resolved.yaml", "-o", out, "--resume"])
+    assert result.exit_code == 0, result.output
+    assert "frame 2 damaged" in result.output and "CRC" in result.output
+    assert "redoing the run from frame 1" in result.output
+    assert_same_frames(before, out)
 
 
 def test_resume_writes_a_damaged_topology_again(made_run, run_dir):

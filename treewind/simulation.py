@@ -379,8 +379,9 @@ class Simulation:
         config than this one. Otherwise the run continues after the checkpoint's frame
         from its state, unless there is no state to continue from: no checkpoint, a
         damaged one (unreadable, or not this config's arrays and shapes,
-        `_checkpoint_layout`), or a cached frame up to it missing or damaged (judged
-        from the files' zip directories and array headers, `cache.npz_problem`). Then
+        `_checkpoint_layout`), or a cached frame up to it missing or damaged (its zip
+        directory, its arrays' headers and every byte against its CRC-32,
+        `cache.npz_problem`: the frames kept are read whole, at disk speed). Then
         the run is redone from frame 1: the frames on disk are rewritten with the same
         bits (same config, same seed [DESIGN §6]), the damaged ones replaced, nothing
         deleted first. A damaged topology.npz is written again from the config. `notes`
@@ -453,7 +454,7 @@ class Simulation:
         damaged = {}
         for n in (n for n in numbers if n <= last):
             path = cache.frame_path(self.out_dir, n)
-            if problem := cache.npz_problem(path, cache.FRAME_LAYOUT, sizes):
+            if problem := cache.npz_problem(path, cache.FRAME_LAYOUT, sizes, whole=True):
                 damaged[n] = problem
         if damaged:
             runs = cache.describe_frames(cache.consecutive_runs(sorted(damaged)))

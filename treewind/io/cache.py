@@ -179,14 +179,19 @@ def load_npz(
     return arrays
 
 
-def npz_problem(path: str | os.PathLike, layout: dict, sizes: dict | None = None) -> str | None:
-    """What is wrong with the npz file `path` for `layout` at `sizes`, from its zip
-    directory and its arrays' headers alone (no data is read: cheap enough for every
-    frame of a long run), or None."""
+def npz_problem(
+    path: str | os.PathLike, layout: dict, sizes: dict | None = None, whole: bool = False
+) -> str | None:
+    """What is wrong with the npz file `path` for `layout` at `sizes`, or None. From
+    its zip directory and its arrays' headers alone (no data is read), or with `whole`
+    every member's bytes too, against the CRC-32 its zip entry records (a frame
+    damaged inside, its headers intact: 1.3 ms for a 250 kB frame of the demo aspen)."""
     path = Path(path)
     try:
         with _named_errors(path, ""), zipfile.ZipFile(_nonempty(path)) as archive:
             _checked_members(archive, path, layout, sizes)
+            if whole and (bad := archive.testzip()) is not None:
+                raise _Damage(f"{_short(bad, 80)} fails its CRC check (damaged inside)")
     except TreewindInputError as exc:
         return str(exc)
     return None
