@@ -259,6 +259,33 @@ def test_a_moved_or_copied_run_folder_resumes(reference_run, tmp_path, how):
     assert str(there) in (there / "config.resolved.yaml").read_text()
 
 
+def test_a_run_stopped_early_keeps_the_configs_schedule(reference_run, tmp_path):
+    """Issue 35, item 5: `--frames 7` of a 12-frame run written every 5 frames writes
+    the cache and the EXR slices of frame 5 only (before, frame 7's too, off schedule);
+    resumed, the run has the uninterrupted run's frames 5, 10 and 12."""
+    config = tmp_path / "run.yaml"
+    schedule = "cache: {every: 5}, exr: {every: 5, slices: {side: {axis: y, at: 0.0}}}"
+    config.write_text(
+        SMALL.format(frames=12, out=tmp_path / "run").replace(
+            "output: {dir: ", f"output: {{{schedule}, dir: "
+        )
+    )
+    runner = CliRunner()
+    out = tmp_path / "run"
+    stopped = runner.invoke(cli, ["simulate", str(config), "--frames", "7"])
+    assert stopped.exit_code == 0, stopped.output
+    assert frames_on_disk(out) == [5]
+    assert sorted(p.name for p in (out / "exr").glob("*.exr")) == ["side.0005.exr"]
+    resumed = runner.invoke(cli, ["simulate", str(config), "--resume"])
+    assert resumed.exit_code == 0, resumed.output
+    assert frames_on_disk(out) == [5, 10, 12]
+    exr = sorted(p.name for p in (out / "exr").glob("*.exr"))
+    assert exr == ["side.0005.exr", "side.0010.exr", "side.0012.exr"]
+    run, reference = open_run(out), open_run(reference_run)
+    for n in run.frame_numbers:
+        assert np.array_equal(run[n]["joint_rotation"], reference[n]["joint_rotation"])
+
+
 def test_cache_every_n_frames(reference_run, tmp_path):
     """output.cache.every: frames written on schedule (and the last), same values."""
     text = SMALL.format(frames=12, out=tmp_path).replace(

@@ -299,14 +299,18 @@ class Simulation:
 
     # --- the run ----------------------------------------------------------------------
     def callbacks(self, last: int) -> list[writers.Callback]:
-        """The scheduled callbacks of a run to frame `last`, in the order they act."""
+        """The scheduled callbacks of a run to frame `last`, in the order they act. The
+        outputs keep the config's schedule (every n frames and the config's last frame)
+        when a run stops early at `last` (--frames): a run stopped and resumed writes
+        the uninterrupted run's files; only the checkpoint is due at `last`."""
         o, d = self.config.output, self.config.domain
+        end = self.config.time.frame_count
         out: list[writers.Callback] = [RunawayGuard()]
         if o.cache.enabled:
-            out.append(writers.CacheFrames(writers.EveryFrames(o.cache.every, last)))
+            out.append(writers.CacheFrames(writers.EveryFrames(o.cache.every, end)))
         if o.exr.slices:
             planes = {name: (p.axis, p.at) for name, p in o.exr.slices.items()}
-            schedule = writers.EveryFrames(o.exr.every, last)
+            schedule = writers.EveryFrames(o.exr.every, end)
             out.append(writers.WindSlices(schedule, planes, d.origin, d.size, d.cell, o.exr.half))
         out.append(writers.Checkpoint(last, o.checkpoint_interval))
         if o.cache.enabled and o.gltf.enabled:

@@ -19,7 +19,12 @@ _SLICE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]*$")
 
 class CacheOutput(StrictModel):
     enabled: bool = True
-    every: int = Field(1, ge=1, description="Write a cache frame every N frames.")
+    every: int = Field(
+        1,
+        ge=1,
+        description="Write a cache frame every N frames and at the config's last frame (a run"
+        " stopped early with --frames keeps this schedule).",
+    )
     particle_sample: int = Field(0, ge=0, description="Particles stored per frame (0: none).")
 
 
@@ -63,7 +68,12 @@ class SliceConfig(StrictModel):
 
 
 class ExrOutput(StrictModel):
-    every: int = Field(1, ge=1, description="Write slices every N frames.")
+    every: int = Field(
+        1,
+        ge=1,
+        description="Write slices every N frames and at the config's last frame (a run"
+        " stopped early with --frames keeps this schedule).",
+    )
     half: bool = Field(False, description="Store half floats instead of float32.")
     slices: dict[str, SliceConfig] = Field(
         default_factory=dict, description="Named planes of the wind."
