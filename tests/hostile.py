@@ -6,7 +6,8 @@ problem, never a traceback, a hang or a runaway allocation.
 CliRunner: no interpreter start-up per case) and asserts:
 
 - exit status 2, and the output is one paragraph starting "Error:" (no blank line
-  inside it), holding every fragment (case-insensitive) and no "Traceback";
+  inside it, no usage lines of click's before it), holding every fragment
+  (case-insensitive) and no "Traceback";
 - no exception escaped to the runner (a crash is not a refusal);
 - the Python heap (numpy's arrays included: numpy reports them to tracemalloc) peaked
   under `megabytes`, and the case took under `seconds` of wall time;
@@ -62,7 +63,8 @@ def assert_refused(
     assert "Traceback" not in output, output
     message = output.strip()
     assert message.startswith("Error:") or "\nError:" in message, output
-    # one paragraph: the error (after any usage lines click prints) has no blank line
+    # one paragraph: no usage lines of click's before it (issue 35), no blank line in it
+    assert "Usage:" not in message, f"click's usage lines:\n{output}"
     error = message[message.index("Error:") :]
     assert "\n\n" not in error, f"more than one paragraph:\n{output}"
     assert len(error) <= max_chars, f"{len(error)} characters:\n{error[:500]}..."

@@ -276,6 +276,23 @@ def test_analyze_refuses_non_finite_options(run_dir, tmp_path, option, fragment)
     assert_refused(["analyze", run_dir, "-o", tmp_path / "an", *option], fragment)
 
 
+@pytest.mark.parametrize(
+    "option, fragment",
+    [
+        (["--fps", "0"], "--fps"),
+        (["--every", "0"], "--every"),
+        (["--width", "10"], "--width"),
+        (["--bogus"], "no such option"),
+    ],
+    ids=["fps-0", "every-0", "width-10", "unknown-option"],
+)
+def test_preview_refuses_an_option_out_of_range_in_one_paragraph(run_dir, option, fragment):
+    """Issue 35, item 6: click's usage error (usage line, hint, message) becomes one
+    paragraph naming the option and the help, as every other refusal is."""
+    message = assert_refused(["preview", run_dir, *option], fragment, "treewind preview --help")
+    assert "\n" not in message.strip()
+
+
 # --- --resume after damage: redone from frame 1, never a frame lost --------------------
 
 
@@ -442,7 +459,10 @@ CSV_CASES = {
     "non-numeric": (tracks_csv(["tip0,9,0,abc,1"]), ["row 2, column y", "'abc' is not a"]),
     "empty-cell": (tracks_csv(["tip0,9,0,,1"]), ["row 2, column y", "empty"]),
     "short-row": (tracks_csv(["tip0,9,0"]), ["row 2, column y", "empty"]),
-    "long-value": (tracks_csv([f"tip0,9,0,{'7' * 50_000}x,1"]), ["row 2, column y", "..."]),
+    "long-value": (
+        tracks_csv([f"tip0,9,0,{'7' * 50_000}x,1"]),
+        ["row 2, column y", "50,001 characters"],
+    ),
     "over-csv-field-limit": (
         tracks_csv([f"tip0,9,0,{'7' * 300_000},1"]),
         ["row 2", "not valid CSV"],

@@ -346,6 +346,16 @@ def test_arbaro_reader_errors(tmp_path: Path) -> None:
     f.write_text(good.format("<param name='Ratio' value='abc'/>"))
     with pytest.raises(TreewindInputError, match="Ratio"):
         read_arbaro_params(f)
+    # a long value or name is quoted by its excerpt, not whole (issue 35, item 6)
+    for param in (
+        f"<param name='Ratio' value='{'9' * 300_000}x'/>",
+        f"<param name='{'Q' * 300_000}' value='1'/>",
+    ):
+        f.write_text(good.format(param))
+        with pytest.raises(TreewindInputError, match="300,00. characters") as exc:
+            read_arbaro_params(f)
+        # the path, the excerpt (~90) and the file format's fixed advice (~210)
+        assert len(str(exc.value)) - len(str(f)) < 500, str(exc.value)
     f.write_text("<arbaro><species><param name='Levels' value='2'></species>")
     with pytest.raises(TreewindInputError, match="malformed XML"):
         read_arbaro_params(f)

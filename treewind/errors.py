@@ -16,16 +16,17 @@ class TreewindInputError(Exception):
     """Bad input from the user: the message says what, where and what is allowed."""
 
 
-def excerpt(value: Any) -> str:
-    """repr(value) for a message, at most EXCERPT_CHARS of it: a 300 kB string is
-    quoted as its first characters and its length, a huge integer by its digits."""
+def excerpt(value: Any, limit: int = EXCERPT_CHARS) -> str:
+    """repr(value) for a message, at most `limit` characters of it: a 300 kB string is
+    quoted as its first characters and its length, a huge integer by its digits. Every
+    message that quotes a value read from the user's input quotes it through here."""
     if isinstance(value, int) and not isinstance(value, bool):
-        if value.bit_length() > 3 * EXCERPT_CHARS:  # past ~54 digits (or repr's limit)
+        if value.bit_length() > 3 * limit:  # past ~54 digits (or repr's limit)
             return f"an integer of about {value.bit_length() * math.log10(2):,.0f} digits"
-    if isinstance(value, str | bytes) and len(value) > EXCERPT_CHARS:
+    if isinstance(value, str | bytes) and len(value) > limit:
         unit = "characters" if isinstance(value, str) else "bytes"
-        return f"{value[:EXCERPT_CHARS]!r}… ({len(value):,} {unit})"
-    return short(repr(value))
+        return f"{value[:limit]!r}… ({len(value):,} {unit})"
+    return short(repr(value), limit)
 
 
 def short(text: str, limit: int = EXCERPT_CHARS) -> str:

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from treewind.errors import TreewindInputError
+from treewind.errors import TreewindInputError, excerpt
 
 #: Most segments of all the trees of a run: each costs ~2 kB (`SEGMENT_BYTES`: the
 #: tree model and the branches' working arrays), so five million are ~10 GB, and a
@@ -155,7 +155,7 @@ def memory_limit() -> tuple[float, str]:
             mb = math.nan
         if not (math.isfinite(mb) and mb > 0):
             raise TreewindInputError(
-                f"the environment variable {MEMORY_LIMIT_ENV} is {text[:40]!r}; it must be"
+                f"the environment variable {MEMORY_LIMIT_ENV} is {excerpt(text)}; it must be"
                 " a positive number of MB (or unset: a share of the machine's memory)."
             )
         return mb * 2**20, f"{MEMORY_LIMIT_ENV}={text}"

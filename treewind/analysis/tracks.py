@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from treewind.errors import TreewindInputError
+from treewind.errors import TreewindInputError, excerpt
 from treewind.io.cache import (
     Run,
     cache_gaps,
@@ -76,7 +76,7 @@ def select_segments(run: Run, select: str, trees: list[int] | None) -> np.ndarra
             height = math.nan
         if not math.isfinite(height):
             raise TreewindInputError(
-                f"--select {select[:40]!r}: the height must be a finite number of metres,"
+                f"--select {excerpt(select)}: the height must be a finite number of metres,"
                 " e.g. above:6"
             )
         chosen = np.flatnonzero(topo["segment_rest_tip"][:, 2] > height)
@@ -85,12 +85,12 @@ def select_segments(run: Run, select: str, trees: list[int] | None) -> np.ndarra
             order = int(select.split(":", 1)[1])
         except ValueError:
             raise TreewindInputError(
-                f"--select {select[:40]!r}: the order must be an integer, e.g. order:2"
+                f"--select {excerpt(select)}: the order must be an integer, e.g. order:2"
             ) from None
         chosen = np.flatnonzero(topo["segment_order"] == order)
     else:
         raise TreewindInputError(
-            f"--select {select[:40]!r}: allowed values are tips, all, order:N (N the branch"
+            f"--select {excerpt(select)}: allowed values are tips, all, order:N (N the branch"
             " order) and above:H (segments whose tip is above H m at rest)"
         )
     if trees is not None:
@@ -170,7 +170,7 @@ def from_run(
         )
     segments = select_segments(run, select, trees)
     if segments.size == 0:
-        raise TreewindInputError(f"{run.dir}: the selection {select[:40]!r} holds no segment")
+        raise TreewindInputError(f"{run.dir}: the selection {excerpt(select)} holds no segment")
     tips, used, damaged = [], [], {}
     for number in window:
         try:
@@ -226,8 +226,8 @@ def from_csv(path: str | Path, units: str = "m") -> Tracks:
     for name, a in zip(names, arrays, strict=True):
         if len(a) != len(t) or not np.allclose(a[:, 0], t):
             raise TreewindInputError(
-                f"{path}: track {_excerpt(name)} is sampled at other times than"
-                f" {_excerpt(names[0])}; every track must share the same times"
+                f"{path}: track {excerpt(name)} is sampled at other times than"
+                f" {excerpt(names[0])}; every track must share the same times"
             )
     position = np.stack([a[:, 1:4] for a in arrays], axis=1)
     return Tracks(str(path), t, position, np.full(len(names), -1), names)
@@ -247,7 +247,7 @@ def _read_csv_samples(path: Path, scale: float) -> dict[str, array.array]:
                 )
             missing = [c for c in CSV_COLUMNS if c not in reader.fieldnames]
             if missing:
-                header = _excerpt(",".join(map(str, reader.fieldnames)), 80)
+                header = excerpt(",".join(map(str, reader.fieldnames)), 80)
                 raise TreewindInputError(
                     f"{path}: the CSV needs the columns {', '.join(CSV_COLUMNS)} (missing:"
                     f" {', '.join(missing)}; the header is {header})"
@@ -283,14 +283,14 @@ def _cell(path: Path, line: int, column: str, text: str | None, bound: float, sc
         value = float(text) * scale
     except ValueError:
         raise TreewindInputError(
-            f"{where}: {_excerpt(text)} is not a number; t, x, y and z must be numbers"
+            f"{where}: {excerpt(text)} is not a number; t, x, y and z must be numbers"
         ) from None
     if not math.isfinite(value):
-        raise TreewindInputError(f"{where}: {_excerpt(text)} is not finite; give a finite number")
+        raise TreewindInputError(f"{where}: {excerpt(text)} is not finite; give a finite number")
     if abs(value) > bound:
         unit = "s" if column == "t" else "m"
         raise TreewindInputError(
-            f"{where}: {_excerpt(text)} is beyond the {bound:g} {unit} a track may reach"
+            f"{where}: {excerpt(text)} is beyond the {bound:g} {unit} a track may reach"
         )
     return value
 
@@ -304,15 +304,10 @@ def _sorted_track(path: Path, name: str, flat: array.array) -> np.ndarray:
     if same.size:
         a, b = rows[same[0]], rows[same[0] + 1]
         raise TreewindInputError(
-            f"{path}, rows {int(a[4])} and {int(b[4])}: track {_excerpt(name)} has two samples"
+            f"{path}, rows {int(a[4])} and {int(b[4])}: track {excerpt(name)} has two samples"
             f" at t = {a[0]:g} s; each track needs distinct times"
         )
     return rows
-
-
-def _excerpt(text: str, limit: int = 40) -> str:
-    """`text` quoted, cut to `limit` characters (a rejected value is not echoed whole)."""
-    return repr(text) if len(text) <= limit else repr(text[: limit - 3]) + "..."
 
 
 def from_c3d(path: str | Path) -> Tracks:
@@ -345,7 +340,7 @@ def from_c3d(path: str | Path) -> Tracks:
     if far.any():
         sample, marker, _ = np.argwhere(far)[0]
         raise TreewindInputError(
-            f"{path}: marker {_excerpt(labels[marker])} at frame"
+            f"{path}: marker {excerpt(labels[marker])} at frame"
             f" {int(np.flatnonzero(valid)[sample]) + 1} is not a finite position within"
             f" {MAX_COORDINATE_M:g} m of the origin"
         )

@@ -8,6 +8,7 @@ import click
 import numpy as np
 
 from treewind.cli.base import InputError, cli, reports_input_errors
+from treewind.errors import short
 
 
 @cli.command()
@@ -141,7 +142,7 @@ def slices(run_dir, png, names, every):
         files = [f for f in files if f.name.split(".")[0] in names]
     if not files:
         wanted = f" named {', '.join(names)}" if names else ""
-        there = f" (it has {', '.join(n[:40] for n in found[:10])})" if found else ""
+        there = f" (it has {', '.join(short(n, 40) for n in found[:10])})" if found else ""
         raise InputError(
             f"{run}: no EXR slices{wanted} in {folder}{there}; a run writes them when its"
             " config has output.exr.slices."

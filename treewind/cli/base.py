@@ -58,7 +58,40 @@ def _file_in_the_way(path) -> Path | None:
     return None
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+def _one_paragraph(exc: click.UsageError) -> InputError:
+    """click's usage error (an option out of its range, an unknown option or command) as
+    a refusal like every other: one paragraph naming the option and where the help is,
+    instead of click's usage line, hint and message on three."""
+    path = exc.ctx.command_path.split()[1:] if exc.ctx is not None else []
+    where = " ".join(["treewind", *path])  # the program's name, however it was invoked
+    message = exc.format_message().strip()
+    if message.endswith((".", "?", "!")):
+        return InputError(f"{message} See '{where} --help'.")
+    return InputError(f"{message}; see '{where} --help'.")
+
+
+class TreewindGroup(click.Group):
+    """The command group, whose usage errors (of its own options and of every
+    command's) are refused in one paragraph (`_one_paragraph`)."""
+
+    def make_context(self, info_name, args, parent=None, **extra):
+        try:
+            return super().make_context(info_name, args, parent=parent, **extra)
+        except click.exceptions.NoArgsIsHelpError:
+            raise
+        except click.UsageError as exc:
+            raise _one_paragraph(exc) from None
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except click.exceptions.NoArgsIsHelpError:
+            raise
+        except click.UsageError as exc:
+            raise _one_paragraph(exc) from None
+
+
+@click.group(cls=TreewindGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="treewind")
 def cli():
     """treewind animates trees in wind.

@@ -8,6 +8,7 @@ import numpy as np
 
 from treewind.cli.base import InputError, cli, reports_input_errors
 from treewind.config import DomainConfig, LeafRuleConfig, TreewindConfig
+from treewind.errors import excerpt
 from treewind.trees.leaves import MAX_LEAVES_PER_METRE
 
 
@@ -17,7 +18,7 @@ def _parse_params(pairs) -> dict:
         key, sep, value = pair.partition("=")
         if not sep or not key:
             raise InputError(
-                f"-p {pair[:40]}{'...' if len(pair) > 40 else ''}: give a Weber-Penn"
+                f"-p {excerpt(pair)}: give a Weber-Penn"
                 " parameter as NAME=VALUE, e.g. -p 1Branches=30."
             )
         try:

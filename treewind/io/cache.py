@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from treewind.errors import TreewindInputError
+from treewind.errors import TreewindInputError, short
 from treewind.io.atomic import atomic_path
 from treewind.yamlio import load_yaml_file
 
@@ -245,7 +245,7 @@ def _checked_members(archive: zipfile.ZipFile, path: Path, layout, sizes) -> dic
     keys = list(members) if layout is None else list(layout)
     missing = [k for k in keys if k not in members]
     if missing:
-        held = ", ".join(sorted(members)[:6]) or "nothing"
+        held = ", ".join(short(m, 40) for m in sorted(members)[:6]) or "nothing"
         held += f" and {len(members) - 6} more" if len(members) > 6 else ""
         raise _Damage(f"it lacks the array {missing[0]!r} (it holds {held})")
     known, file_bytes = dict(sizes or {}), path.stat().st_size

@@ -46,7 +46,7 @@ from matplotlib.transforms import Affine2D
 from tqdm import tqdm
 
 from treewind import quaternion as quat
-from treewind.errors import TreewindInputError
+from treewind.errors import TreewindInputError, excerpt
 from treewind.io.atomic import atomic_path
 from treewind.io.cache import Run
 from treewind.io.run import check_output_file
@@ -609,7 +609,8 @@ def video_format(path: str | os.PathLike) -> str:
     suffix = Path(path).suffix.lower()
     if suffix not in VIDEO_FORMATS:
         raise TreewindInputError(
-            f"{path}: unknown video format {suffix or '(no suffix)'!r}; use .mp4 or .gif"
+            f"{path}: unknown video format {excerpt(suffix) if suffix else '(no suffix)'};"
+            " use .mp4 or .gif"
         )
     return VIDEO_FORMATS[suffix]
 

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from treewind.errors import TreewindInputError
+from treewind.errors import TreewindInputError, excerpt
 from treewind.io.exr import read_exr, read_exr_header, write_exr
 
 #: in-plane world axes (columns, rows) of a plane normal to each axis
@@ -127,7 +127,7 @@ def check_slice(path: str | os.PathLike) -> dict:
 def _check_channels(path, shapes: dict[str, tuple[int, int]]) -> None:
     missing = [name for name in CHANNELS if name not in shapes]
     if missing:
-        found = ", ".join(_excerpt(name, 20) for name in list(shapes)[:8])
+        found = ", ".join(excerpt(name, 20) for name in list(shapes)[:8])
         more = f" and {len(shapes) - 8} more" if len(shapes) > 8 else ""
         raise TreewindInputError(
             f"{path}: not a treewind wind slice: it lacks the channel(s) {', '.join(missing)}"
@@ -150,7 +150,7 @@ def _check_attributes(path, attributes: dict, shape: tuple[int, int]) -> None:
 
     def refuse(key: str, allowed: str):
         raise TreewindInputError(
-            f"{path}: attribute {key} is {_excerpt(attributes[key])}; it must be {allowed}."
+            f"{path}: attribute {key} is {excerpt(attributes[key])}; it must be {allowed}."
         )
 
     axis = attributes["treewind:axis"]
@@ -177,7 +177,7 @@ def _check_attributes(path, attributes: dict, shape: tuple[int, int]) -> None:
     reach = max(abs(float(v)) for v in origin) + abs(float(attributes["treewind:at"]))
     if reach + float(cell) * (max(shape) + 1) > MAX_SLICE_EXTENT_M:
         raise TreewindInputError(
-            f"{path}: the slice (origin {_excerpt(origin)} m, at {attributes['treewind:at']:g}"
+            f"{path}: the slice (origin {excerpt(origin)} m, at {attributes['treewind:at']:g}"
             f" m, {shape[1]} x {shape[0]} cells of {cell:g} m) reaches beyond"
             f" {MAX_SLICE_EXTENT_M:g} m of the world origin."
         )
@@ -197,11 +197,3 @@ def _finite_number(value) -> bool:
         and not isinstance(value, bool)
         and math.isfinite(value)
     )
-
-
-def _excerpt(value, limit: int = 60) -> str:
-    """repr of `value`, at most `limit` characters (a long value is cut with ...)."""
-    if isinstance(value, np.ndarray):
-        value = value.tolist()
-    text = repr(value)
-    return text if len(text) <= limit else text[: limit - 3] + "..."

@@ -35,7 +35,7 @@ from contextlib import contextmanager
 
 import numba
 
-from treewind.errors import TreewindInputError
+from treewind.errors import TreewindInputError, excerpt
 
 #: Serial work of one parallel region, seconds, from which it gets all of numba's
 #: threads. Measured on the 2-core machine kind (benchmarks/bench_threads.py): idle,
@@ -97,7 +97,7 @@ def policy() -> str:
     value = os.environ.get("TREEWIND_THREADS", "auto").strip().lower() or "auto"
     if value not in POLICIES:
         raise TreewindInputError(
-            f"the environment variable TREEWIND_THREADS={value[:40]!r} is not a threading"
+            f"the environment variable TREEWIND_THREADS={excerpt(value)} is not a threading"
             f" policy: use one of {', '.join(POLICIES)} (auto, the default, gives a kernel"
             " numba's threads only where its work pays for them)."
         )

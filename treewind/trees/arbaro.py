@@ -23,7 +23,7 @@ import math
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from treewind.errors import TreewindInputError
+from treewind.errors import TreewindInputError, excerpt, short
 from treewind.trees.weberpenn_params import KNOWN_PARAMS, STRING_PARAMS
 
 
@@ -43,7 +43,7 @@ def _parse_number(text: str) -> int | float:
     except ValueError:
         value = float(stripped)
     if not math.isfinite(value):
-        raise ValueError(f"not a finite number: {text!r}")
+        raise ValueError(f"not a finite number: {excerpt(text)}")
     return value
 
 
@@ -68,7 +68,7 @@ def read_arbaro_params(path: str | Path) -> dict[str, float | int | str]:
         raise _fail(path, f"malformed XML ({exc})") from None
     species = root if root.tag == "species" else root.find("species")
     if root.tag not in ("arbaro", "species") or species is None:
-        raise _fail(path, f"no <species> element found (root element is <{root.tag}>)")
+        raise _fail(path, f"no <species> element found (root element is <{short(root.tag)}>)")
 
     params: dict[str, float | int | str] = {}
     for elem in species.iter("param"):
@@ -77,7 +77,7 @@ def read_arbaro_params(path: str | Path) -> dict[str, float | int | str]:
         if name is None or value is None:
             raise _fail(path, "a <param> element lacks its 'name' or 'value' attribute")
         if name not in KNOWN_PARAMS:
-            raise _fail(path, f"unknown parameter name {name!r}")
+            raise _fail(path, f"unknown parameter name {excerpt(name)}")
         if name in params:
             raise _fail(path, f"parameter {name!r} is given twice")
         if name in STRING_PARAMS:
@@ -86,7 +86,9 @@ def read_arbaro_params(path: str | Path) -> dict[str, float | int | str]:
         try:
             params[name] = _parse_number(value)
         except ValueError:
-            raise _fail(path, f"parameter {name!r} has value {value!r}, not a number") from None
+            raise _fail(
+                path, f"parameter {name!r} has value {excerpt(value)}, not a number"
+            ) from None
     return params
 
 

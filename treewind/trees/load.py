@@ -11,7 +11,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from treewind.errors import TreewindInputError
+from treewind.errors import TreewindInputError, excerpt
 from treewind.state import TreeModel
 from treewind.trees.builder import TreeBuilder
 from treewind.trees.leaves import (
@@ -86,7 +86,7 @@ def preset_wood(species: str | None) -> dict:
     unknown = set(wood) - set(SPECIES_WOOD_KEYS)
     if unknown:
         raise TreewindInputError(
-            f"{path}: wood: unknown key {sorted(unknown)[0]!r} (allowed:"
+            f"{path}: wood: unknown key {excerpt(sorted(map(str, unknown))[0])} (allowed:"
             f" {', '.join(SPECIES_WOOD_KEYS)})."
         )
     return dict(wood)

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from treewind.errors import excerpt
 from treewind.state import TreeModel
 from treewind.trees.builder import TreeError
 from treewind.trees.skeleton import (
@@ -208,7 +209,7 @@ def _text_rows(path: Path, lines, layout: int, default_layout: bool) -> np.ndarr
             values = [float(v) for v in line.replace(",", " ").split()]
         except ValueError:
             bad = next(v for v in line.replace(",", " ").split() if not _is_number(v))
-            raise TreeError(f"{path}: line {number}: {bad[:40]!r} is not a number.") from None
+            raise TreeError(f"{path}: line {number}: {excerpt(bad)} is not a number.") from None
         if rows and len(values) != len(rows[0]):
             raise TreeError(
                 f"{path}: line {number} has {len(values)} values, the lines above"

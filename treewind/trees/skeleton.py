@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from treewind.errors import excerpt
 from treewind.state import TreeModel
 from treewind.trees.builder import TreeBuilder, TreeError
 from treewind.trees.weberpenn import MAX_TREE_SEGMENTS
@@ -92,7 +93,7 @@ def _csv_numbers(path: Path, rows: list[dict], column: str) -> np.ndarray:
         try:
             values[k] = float(text)
         except (TypeError, ValueError):
-            shown = "missing" if text is None else repr(text[:40])
+            shown = "missing" if text is None else excerpt(text)
             raise TreeError(f"{path}: line {k + 2}: {column} is {shown}, not a number.") from None
     return values
 

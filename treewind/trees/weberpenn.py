@@ -70,7 +70,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from treewind.errors import TreewindInputError
+from treewind.errors import TreewindInputError, excerpt
 from treewind.kernels import libm
 from treewind.kernels.growth import (
     child_frames,
@@ -184,12 +184,6 @@ def _range_text(lo: float, hi: float, integer: bool, lo_inc: bool, hi_inc: bool)
     return f"{kind} in {'[' if lo_inc else '('}{lo:g}, {hi:g}{']' if hi_inc else ')'}"
 
 
-def _excerpt(value, limit: int = 40) -> str:
-    """repr(value), cut to `limit` characters: a message never echoes a long value whole."""
-    text = repr(value)
-    return text if len(text) <= limit else text[: limit - 4] + "..." + text[-1:]
-
-
 def resolve_params(params: dict) -> dict[str, float | int | str]:
     """Merge ``params`` over `DEFAULTS` and validate every value (table 1 of the paper).
 
@@ -202,7 +196,7 @@ def resolve_params(params: dict) -> dict[str, float | int | str]:
             continue
         if name not in MODEL_PARAMS:
             raise TreewindInputError(
-                f"Unknown Weber & Penn tree parameter {_excerpt(name)}. Known parameters are the "
+                f"Unknown Weber & Penn tree parameter {excerpt(name)}. Known parameters are the "
                 "general ones (e.g. 'Shape', 'Levels', 'Scale') and per-level ones '0'..'3' "
                 f"followed by one of {', '.join(LEVEL_PARAMS)}."
             )
@@ -223,7 +217,7 @@ def resolve_params(params: dict) -> dict[str, float | int | str]:
             )
         if bad:
             raise TreewindInputError(
-                f"Weber & Penn tree parameter {name!r} is {_excerpt(value)}; it must be {allowed}."
+                f"Weber & Penn tree parameter {name!r} is {excerpt(value)}; it must be {allowed}."
             )
         out[name] = int(round(float(value))) if integer else float(value)
     for name in STRING_PARAMS:
