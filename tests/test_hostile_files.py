@@ -447,13 +447,24 @@ def test_a_tree_file_past_its_bound_is_refused_before_it_is_read(tmp_path, monke
     assert_refused(["tree", path], *fragments)
 
 
-def test_a_bad_qsm_in_a_config_names_the_tree_and_the_file(tmp_path):
+@pytest.mark.parametrize("command", [["simulate", "--dry-run"], ["config", "check"]])
+def test_a_bad_qsm_in_a_config_names_the_tree_and_the_file(tmp_path, command):
+    """`config check` opens the tree files as --dry-run does (issue 35, item 8: before,
+    it called this config valid)."""
     path = mat(tmp_path, cylinders(10, start=np.zeros((9, 3))))
     config = tmp_path / "run.yaml"
     config.write_text(f"trees:\n  - {{source: qsm, file: {path}}}\n")
-    assert_refused(
-        ["simulate", config, "--dry-run"], "trees[0]", "qsm.mat", "field start has shape (9, 3)"
-    )
+    assert_refused([*command, config], "trees[0]", "qsm.mat", "field start has shape (9, 3)")
+
+
+@pytest.mark.parametrize("case", ["skeleton_row_cut_short", "txt_ragged_rows"])
+def test_config_check_reads_skeleton_and_text_tree_files(tmp_path, case):
+    make, fragments = TREE_CASES[case]
+    path = make(tmp_path)
+    source = "skeleton" if case.startswith("skeleton") else "qsm"
+    config = tmp_path / "run.yaml"
+    config.write_text(f"trees:\n  - {{source: {source}, file: {path}}}\n")
+    assert_refused(["config", "check", config], "trees[0]", *fragments)
 
 
 def test_a_good_v73_file_still_reads(tmp_path):

@@ -295,7 +295,7 @@ TREE_CASES = {
         ("quaking_aspen", "stems", f"{MAX_TREE_STEMS:,}"),
     ),
     "param_inf": (["-p", "0CurveRes=1e400"], ("0CurveRes",)),
-    "param_of_300_kB": (["-p", "Shape=" + "x" * 300_000], ("Shape", "...")),
+    "param_of_300_kB": (["-p", "Shape=" + "x" * 300_000], ("Shape", "300,000 characters")),
     "cell_of_a_nanometre": (
         ["-p", "Levels=2", "--cell", "1e-9"],
         ("--cell", "drag points", "20,000,000"),

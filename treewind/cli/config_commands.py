@@ -21,12 +21,22 @@ def config_check(file):
     """Validate FILE and print it resolved, every default filled in.
 
     All problems of the file are reported at once, each with its line and dotted key;
-    the exit status is 2 when there is any.
+    the exit status is 2 when there is any. Then the inputs it names are opened and
+    checked as far as that is cheap, as `simulate --dry-run` does before it builds the
+    trees: QSM and skeleton files are read (their cylinders), Weber-Penn parameter
+    files and presets resolved, and every tree's size held against its budget.
     """
     from treewind.config import dump_resolved, load_config
+    from treewind.scene import estimate_stand_size
 
-    click.echo(dump_resolved(load_config(file)), nl=False)
-    click.echo(f"{file}: valid", err=True)
+    config = load_config(file)
+    trees, segments, leaves = estimate_stand_size(config)
+    click.echo(dump_resolved(config), nl=False)
+    click.echo(
+        f"{file}: valid ({trees:,} tree{'s' if trees != 1 else ''}, at most {segments:,.0f}"
+        f" segments and {leaves:,.0f} leaves)",
+        err=True,
+    )
 
 
 @config.command("schema")
