@@ -6,14 +6,22 @@ suite take the same measures from the package (`treewind.physics.noise.band_spec
 `treewind.analysis.signals`, the reference cantilever of `treewind.trees.reference`), so
 the report and the tests measure the same thing.
 
-    python validation/run.py            # the fast cases (about 2 minutes)
-    python validation/run.py --slow     # and the slow ones (canopy, coupled runs: ~30 min)
+    python validation/run.py            # the fast cases (about 8 minutes)
+    python validation/run.py --slow     # and the slow ones (canopy, coupled runs: hours)
     python validation/run.py --slow --reuse   # keep complete runs of out/validation/
+    python validation/run.py --only canopy_les,demo_wake   # just these cases
 
-The report is written, never hand-edited: validation/report.md and validation/*.png.
+Each case's rows are kept in validation/results/<case>.json with when, on which machine
+and at which commit they were made, and validation/report.md is made again from every
+case's latest results after any run: a fast run keeps the slow cases' rows, `--only`
+updates its own. The report is written, never hand-edited: validation/report.md and
+validation/*.png.
 """
 
 import argparse
+import datetime
+import json
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -24,6 +32,8 @@ from treewind.machine import describe as describe_machine
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
+#: each case's latest rows, one JSON file a case (`record_case`)
+RESULTS = HERE / "results"
 
 
 def _pyplot():
@@ -906,6 +916,93 @@ SLOW = (
 )
 
 
+# --- the report: each case's latest rows ---------------------------------------------
+
+
+def _commit() -> str:
+    """The checkout's commit (short), '+' when it has changes; '' outside git."""
+    try:
+
+        def git(*args):
+            out = subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True)
+            out.check_returncode()
+            return out.stdout.strip()
+
+        head = git("rev-parse", "--short", "HEAD")
+        dirty = git("status", "--porcelain", "--untracked-files=no")
+    except (OSError, subprocess.CalledProcessError):
+        return ""
+    return head + ("+" if dirty else "")
+
+
+def record_case(name: str, rows: list[dict], seconds: float, results: Path = RESULTS) -> dict:
+    """Keep a case's rows (results/<name>.json, replacing its earlier ones) with the
+    time, machine and commit they were made at; the record."""
+    from treewind.io.atomic import atomic_path
+
+    record = {
+        "case": name,
+        "rows": rows,
+        "seconds": seconds,
+        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+        "commit": _commit(),
+        "machine": ", ".join(f"{k} {v}" for k, v in describe_machine().items()),
+        "reused": list(REUSE["reused"]),
+    }
+    results.mkdir(parents=True, exist_ok=True)
+    with atomic_path(results / f"{name}.json") as tmp:
+        tmp.write_text(json.dumps(record, indent=1) + "\n")
+    return record
+
+
+def render_report(names: list[str], results: Path = RESULTS) -> str:
+    """validation/report.md from the latest record of each case of `names` (in that
+    order; a case never run is listed as such)."""
+    records, missing = [], []
+    for name in names:
+        path = results / f"{name}.json"
+        if path.is_file():
+            records.append(json.loads(path.read_text()))
+        else:
+            missing.append(name)
+    lines = [
+        "# treewind validation report",
+        "",
+        "Made again by `make validate`, `make validate-slow` and `validation/run.py --only`"
+        " from each case's latest results (validation/results/); do not edit by hand. Each"
+        " case's date, commit and machine are listed under the table.",
+        "",
+        "| case | quantity | treewind | reference | source | pass |",
+        "|---|---|---|---|---|---|",
+    ]
+    for record in records:
+        for r in record["rows"]:
+            verdict = "n/a" if r["pass"] is None else "pass" if r["pass"] else "**FAIL**"
+            lines.append(f"| {record['case']} | {r['quantity']} | {r['value']} |"
+                         f" {r['reference']} | {r['source']} | {verdict} |")  # fmt: skip
+    lines += ["", "## Plots", ""]
+    plots = (r["plot"] for record in records for r in record["rows"] if r["plot"])
+    for plot in dict.fromkeys(plots):
+        lines += [f"![{plot}]({plot})", ""]
+    lines += ["## When each case was run", ""]
+    for record in records:
+        reused = f"; reused runs: {', '.join(record['reused'])}" if record["reused"] else ""
+        lines.append(f"- {record['case']}: {record['date']}, commit {record['commit'] or '?'},"
+                     f" {record['seconds']:.1f} s on {record['machine']}{reused}")  # fmt: skip
+    if missing:
+        lines += ["", "Not run yet: " + ", ".join(missing) + "."]
+    return "\n".join(lines) + "\n"
+
+
+def write_report(names: list[str], results: Path = RESULTS, out: Path | None = None) -> Path:
+    from treewind.io.atomic import atomic_path
+
+    out = HERE / "report.md" if out is None else out
+    with atomic_path(out) as tmp:
+        tmp.write_text(render_report(names, results))
+    return out
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--slow", action="store_true", help="also run the slow cases")
@@ -916,59 +1013,33 @@ def main() -> int:
     )
     parser.add_argument(
         "--only",
-        help="comma-separated case names: run just those and print their rows (the report"
-        " is not written)",
+        help="comma-separated case names: run just those, print their rows and update"
+        " their rows of the report",
     )
     args = parser.parse_args()
     REUSE["enabled"] = args.reuse
-    cases = FAST + (SLOW if args.slow else ())
+    known = {case.__name__: case for case in FAST + SLOW}
+    cases = list(FAST + (SLOW if args.slow else ()))
     if args.only:
-        known = {case.__name__: case for case in FAST + SLOW}
         wanted = [name.strip() for name in args.only.split(",")]
         unknown = [name for name in wanted if name not in known]
         if unknown:
             parser.error(f"unknown case {unknown[0]!r}; the cases: {', '.join(known)}")
-        for name in wanted:
-            t0 = time.perf_counter()
-            for r in known[name]():
-                verdict = "n/a" if r["pass"] is None else "pass" if r["pass"] else "FAIL"
-                print(f"{verdict:4}  {r['quantity']}: {r['value']} ({r['reference']})")
-            print(f"{name}: {time.perf_counter() - t0:.1f} s", flush=True)
-        return 0
-    rows, timings = [], []
+        cases = [known[name] for name in wanted]
+    failed = []
     for case in cases:
         t0 = time.perf_counter()
-        rows += case()
-        timings.append((case.__name__, time.perf_counter() - t0))
-        print(f"{case.__name__}: {timings[-1][1]:.1f} s", flush=True)
-    info = describe_machine()
-    lines = [
-        "# treewind validation report",
-        "",
-        "Regenerated by `make validate` (validation/run.py); do not edit by hand.",
-        f"Machine: {', '.join(f'{k} {v}' for k, v in info.items())}.",
-        "" if args.slow else "Fast cases only (`make validate-slow` adds the coupled runs).",
-        "",
-        "| quantity | treewind | reference | source | pass |",
-        "|---|---|---|---|---|",
-    ]
-    for r in rows:
-        lines.append(
-            f"| {r['quantity']} | {r['value']} | {r['reference']} | {r['source']} |"
-            f" {'n/a' if r['pass'] is None else 'pass' if r['pass'] else '**FAIL**'} |"
-        )
-    lines += ["", "## Plots", ""]
-    for plot in dict.fromkeys(r["plot"] for r in rows if r["plot"]):
-        lines += [f"![{plot}]({plot})", ""]
-    lines += ["## Time per case", ""] + [f"- {n}: {s:.1f} s" for n, s in timings]
-    if REUSE["reused"]:
-        lines += ["", "Reused runs (--reuse): " + ", ".join(REUSE["reused"]) + "."]
-    from treewind.io.atomic import atomic_path
-
-    with atomic_path(HERE / "report.md") as tmp:
-        tmp.write_text("\n".join(lines) + "\n")
-    failed = [r["quantity"] for r in rows if r["pass"] is False]
-    print(f"wrote {HERE / 'report.md'}: {len(rows) - len(failed)}/{len(rows)} pass")
+        REUSE["reused"] = []
+        rows = case()
+        seconds = time.perf_counter() - t0
+        record_case(case.__name__, rows, seconds)
+        for r in rows:
+            verdict = "n/a" if r["pass"] is None else "pass" if r["pass"] else "FAIL"
+            print(f"{verdict:4}  {r['quantity']}: {r['value']} ({r['reference']})")
+        failed += [r["quantity"] for r in rows if r["pass"] is False]
+        print(f"{case.__name__}: {seconds:.1f} s", flush=True)
+    report = write_report(list(known))
+    print(f"wrote {report}: {len(failed)} of this run's rows fail")
     return 1 if failed else 0
 
 
