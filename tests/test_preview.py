@@ -128,6 +128,10 @@ def test_the_wind_is_drawn_behind_the_tree(runs, tmp_path):
              for name in ("run", "bare")}  # fmt: skip
     assert white["bare"] > 0.85
     assert white["run"] < white["bare"] - 0.3
+    # the first frame, before the run's first slice, shows it too (issue 35, item 7)
+    first = {name: np.mean(np.all(iio.imread(tmp_path / f"{name}.gif", index=0)[..., :3] >= 250,
+                                  axis=-1)) for name in ("run", "bare")}  # fmt: skip
+    assert first["run"] < first["bare"] - 0.3
 
 
 def test_the_backdrop_shows_the_latest_slice_of_the_nearest_planes(runs, tmp_path):
@@ -151,7 +155,8 @@ def test_the_backdrop_shows_the_latest_slice_of_the_nearest_planes(runs, tmp_pat
     r = open_run(source)
     backdrop = Backdrop(r, select_drawn(r), r.frame_numbers)
     assert [v[0] for v in backdrop.views] == ["xz_center", "canopy"]
-    assert backdrop.paths_at(1) == [None, None]
+    # before the first slices (frame 2): those, not a white background (issue 35, item 7)
+    assert [p.name for p in backdrop.paths_at(1)] == ["xz_center.0002.exr", "canopy.0002.exr"]
     assert [p.name for p in backdrop.paths_at(5)] == ["xz_center.0004.exr", "canopy.0004.exr"]
     assert [p.name for p in backdrop.paths_at(8)] == ["xz_center.0008.exr", "canopy.0008.exr"]
     assert len(backdrop.files) == 8
@@ -251,3 +256,18 @@ def test_frames_missing_from_the_middle_are_named_and_skipped(runs, tmp_path):
     assert result.exit_code == 0, result.output
     assert f"warning: {source}: frames 3-4, 6 missing from cache/" in result.output
     assert f"({FRAMES - 3} frames," in result.output
+
+
+def test_two_processes_draw_the_same_frames_as_one(runs, tmp_path, monkeypatch):
+    """The frames drawn by two worker processes, in tasks of 2 frames, are the images
+    one process draws, in order (issue 35, item 7: the preview's speed)."""
+    import treewind.io.preview as preview_module
+
+    run, _ = runs
+    monkeypatch.setattr(preview_module, "FRAMES_PER_TASK", 2)
+    one, two = tmp_path / "one.gif", tmp_path / "two.gif"
+    write_preview(open_run(run), one, width=480, workers=1)
+    write_preview(open_run(run), two, width=480, workers=2)
+    a, b = iio.imread(one, index=None), iio.imread(two, index=None)
+    assert a.shape == b.shape and a.shape[0] == len(open_run(run).frame_numbers)
+    np.testing.assert_array_equal(a, b)

@@ -13,7 +13,8 @@ stand of more than `MAX_DRAWN_LEAVES` leaves draws every k-th leaf only (a fixed
 stride, the smallest that keeps the count under it).
 
 When the run has EXR wind slices (`treewind.io.slices`), the wind speed |u| of the
-latest slice at or before each frame is drawn behind the branches in pale grey (one
+latest slice at or before each frame (the first slice before it) is drawn behind the
+branches in pale grey (one
 fixed scale, 0 to the 99th percentile of |u| over the slices shown): in the side view a
 plane normal to y (the one nearest the drawn trees' centre), in the top view a plane
 normal to z (the one nearest mid-crown).
@@ -163,11 +164,15 @@ def frame_geometry(run: Run, frame: int, selection: Selection) -> FrameGeometry:
     )
 
 
-def iter_geometry(run: Run, frames: list[int], selection: Selection):
+def iter_geometry(
+    run: Run, frames: list[int], selection: Selection, start: int = 0, stop: int | None = None
+):
     """Yield the FrameGeometry of each of `frames` (ascending), with speeds: the
     displacement from the previous one times the frame rate between them (the first
-    frame: to the second; a single frame: 0)."""
+    frame: to the second; a single frame: 0). Only frames[start:stop], with the speeds
+    the whole sequence gives them (a worker's share of the frames, `render_frames`)."""
     fps = run.fps
+    stop = len(frames) if stop is None else min(stop, len(frames))
 
     def speeds(a: FrameGeometry, b: FrameGeometry) -> tuple[np.ndarray, np.ndarray]:
         rate = fps / (b.frame - a.frame)  # 1/s
@@ -176,18 +181,25 @@ def iter_geometry(run: Run, frames: list[int], selection: Selection):
             np.linalg.norm(b.leaf - a.leaf, axis=1) * rate,
         )
 
-    previous = frame_geometry(run, frames[0], selection)
-    if len(frames) == 1:
-        previous.segment_speed = np.zeros(len(previous.tip))
-        previous.leaf_speed = np.zeros(len(previous.leaf))
-        yield previous
+    if start >= stop:
         return
-    current = frame_geometry(run, frames[1], selection)
-    previous.segment_speed, previous.leaf_speed = speeds(previous, current)
-    yield previous
-    for k in range(1, len(frames)):
-        if k > 1:
-            current = frame_geometry(run, frames[k], selection)
+    if len(frames) == 1:
+        only = frame_geometry(run, frames[0], selection)
+        only.segment_speed, only.leaf_speed = np.zeros(len(only.tip)), np.zeros(len(only.leaf))
+        yield only
+        return
+    if start == 0:  # the first frame: its speeds to the second
+        first = frame_geometry(run, frames[0], selection)
+        second = frame_geometry(run, frames[1], selection)
+        first.segment_speed, first.leaf_speed = speeds(first, second)
+        yield first
+        previous, start = first, 1
+    else:
+        previous, second = frame_geometry(run, frames[start - 1], selection), None
+    for k in range(start, stop):
+        current = second if (k == 1 and second is not None) else frame_geometry(
+            run, frames[k], selection
+        )  # fmt: skip
         current.segment_speed, current.leaf_speed = speeds(previous, current)
         yield current
         previous = current
@@ -254,7 +266,9 @@ class Backdrop:
 
     The side view takes the plane normal to y nearest the drawn trees' centre at rest,
     the top view the plane normal to z nearest mid-crown (`mid_crown`); a view shows,
-    at frame f, that plane's latest file at or before f (none before its first).
+    at frame f, that plane's latest file at or before f, and its first file before that
+    (a run's slices start at frame `output.exr.every`: the frames before it would show
+    a white background, then the wind switching on).
     """
 
     def __init__(self, run: Run, selection: Selection, frames: list[int]):
@@ -272,12 +286,21 @@ class Backdrop:
             self.views = [None, None]
         self.loaded: list[Path | None] = [None, None]
 
+    def fresh(self) -> "Backdrop":
+        """A copy that has shown nothing yet (for another figure)."""
+        copy = object.__new__(Backdrop)
+        copy.slices, copy.views, copy.files = self.slices, self.views, self.files
+        copy.loaded = [None, None]
+        return copy
+
     def paths_at(self, frame: int) -> list[Path | None]:
         """Per view, the slice file shown at `frame`, or None."""
         paths = []
         for chosen in self.views:
             files = self.slices[chosen[0]] if chosen is not None else {}
             at = latest_at_or_before(sorted(files), frame)
+            if at is None and files:  # before the first slice: the first one
+                at = min(files)
             paths.append(None if at is None else files[at])
         return paths
 
@@ -671,6 +694,87 @@ def _encoder(tmp: Path, kind: str, fps: float, target: Path):
         raise TreewindInputError(f"{target}: cannot write the {kind}: the encoder wrote nothing")
 
 
+#: frames a worker draws per task (`render_frames`): the main process holds about two
+#: tasks' images per worker (2.7 MB a 1280 x 720 frame)
+FRAMES_PER_TASK = 6
+#: what the worker processes of `render_frames` draw: set before they are forked
+_JOB: dict = {}
+
+
+@dataclass(frozen=True)
+class Drawing:
+    """Everything fixed of a preview's frames: which, what of them, and where."""
+
+    run: Run
+    frames: list  #: cached frame numbers, ascending
+    selection: Selection
+    backdrop: "Backdrop"
+    title: str
+    layout: "Layout"
+    scan: "Scan"
+    radius: np.ndarray  #: (s,) m, mean radius of each drawn segment
+
+    def figure(self) -> "PreviewFigure":
+        return PreviewFigure(self.title, self.layout, self.scan, self.radius, self.backdrop.views)
+
+
+def _draw(drawing: Drawing, figure: "PreviewFigure", backdrop: "Backdrop", start, stop):
+    """The RGB images (copies) of drawing.frames[start:stop], in order."""
+    out = []
+    for g in iter_geometry(drawing.run, drawing.frames, drawing.selection, start, stop):
+        backdrop.show(figure, g.frame)
+        out.append(figure.render(g).copy())
+    return out
+
+
+def _worker_start() -> None:
+    """A worker's own figure and backdrop (matplotlib state is never shared)."""
+    drawing = _JOB["drawing"]
+    _JOB["figure"] = drawing.figure()
+    _JOB["backdrop"] = drawing.backdrop.fresh()
+
+
+def _worker_draw(bounds: tuple[int, int]) -> list:
+    return _draw(_JOB["drawing"], _JOB["figure"], _JOB["backdrop"], *bounds)
+
+
+def render_frames(drawing: Drawing, workers: int = 1):
+    """Yield the (height, width, 3) uint8 RGB image of each of drawing.frames, in order.
+    With workers > 1, forked processes draw runs of FRAMES_PER_TASK frames at once,
+    each with its own figure (the same image as one process draws: the figure's state
+    is its fixed artists and the slice of the frame's backdrop, and each frame's
+    speeds come from the frame before it, `iter_geometry`). The workers run numba's
+    serial kernels only (`posed_frames`), so forking after a parallel region is safe."""
+    import multiprocessing
+
+    n = len(drawing.frames)
+    forking = "fork" in multiprocessing.get_all_start_methods()  # not on Windows
+    if workers <= 1 or n < 2 * FRAMES_PER_TASK or not forking:
+        figure = drawing.figure()
+        backdrop = drawing.backdrop.fresh()
+        for k in range(n):
+            yield from _draw(drawing, figure, backdrop, k, k + 1)
+        return
+    tasks = [(lo, min(lo + FRAMES_PER_TASK, n)) for lo in range(0, n, FRAMES_PER_TASK)]
+    _JOB["drawing"] = drawing
+    try:
+        context = multiprocessing.get_context("fork")
+        with context.Pool(workers, initializer=_worker_start) as pool:
+            for images in pool.imap(_worker_draw, tasks):
+                yield from images
+    finally:
+        _JOB.clear()
+
+
+def render_workers() -> int:
+    """Processes that draw a preview: one per core, at most 2 (the encoder takes one)."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(2, cores))
+
+
 @dataclass
 class PreviewSummary:
     """What `write_preview` wrote."""
@@ -694,10 +798,13 @@ def write_preview(
     trees: list[int] | None = None,
     poster: str | os.PathLike | None = None,
     progress: bool = False,
+    workers: int | None = None,
 ) -> PreviewSummary:
     """Render every `every`-th cached frame of `run` into `out_path` (.mp4 or .gif) at
     `fps` (default the run's), `width` px wide (mp4: rounded to a multiple of 16); with
     `poster`, also the middle frame as a PNG there. Only `trees` (0-based) if given.
+    The frames are drawn by `workers` processes (default `render_workers`), the same
+    images at any number.
 
     Refuses an empty cache, an unknown suffix or an unwritable output before drawing.
     """
@@ -735,16 +842,15 @@ def write_preview(
         multiple = MACRO_BLOCK if kind == "mp4" else 2
         layout = fit_layout(*view_limits(limits), width, 1 + bool(backdrop.files), multiple)
         radius = run.topology["segment_radius_base"] + run.topology["segment_radius_tip"]
-        figure = PreviewFigure(
-            run.dir.resolve().name, layout, limits, 0.5 * radius[selection.segments],
-            backdrop.views,
+        drawing = Drawing(
+            run, frames, selection, backdrop, run.dir.resolve().name, layout, limits,
+            0.5 * radius[selection.segments],
         )  # fmt: skip
         # --- one to draw ---
+        workers = render_workers() if workers is None else workers
         with _encoder(tmp, kind, fps, out_path) as append:
-            geometry = iter_geometry(run, frames, selection)
-            for k, g in enumerate(bar(geometry, len(frames), "render")):
-                backdrop.show(figure, g.frame)
-                rgb = figure.render(g)
+            images = render_frames(drawing, workers)
+            for k, rgb in enumerate(bar(images, len(frames), "render")):
                 append(rgb)
                 if poster_tmp is not None and k == len(frames) // 2:
                     iio.imwrite(poster_tmp, rgb, extension=".png")
