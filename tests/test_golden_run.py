@@ -1,7 +1,7 @@
 """The outputs of a prescribed run against its record: a refactor changes no result.
 
 `configs/aspen_light_wind_prescribed.yaml` for its first 4 frames (every cache array, the
-animated glTF and the EXR slice) against tests/data/golden_prescribed.json and .npz
+animated glTF and the EXR slice of frame 4, written every 4 frames) against tests/data/golden_prescribed.json and .npz
 (`tests/golden.py`): bit for bit on a host with the recorded numeric signature (numpy,
 numba, the C library, numpy's SIMD targets, numba's CPU), and within the round-off
 between hosts elsewhere (`golden.TOLERANCE`, 1e-9 of each array's scale, plus one ulp
@@ -63,11 +63,16 @@ SHIM = Path(__file__).resolve().parent / "native" / "perturb_numpy_math.c"
 
 
 def simulate(out: Path, frames: int = FRAMES) -> Path:
-    """`frames` frames of CONFIG into out."""
+    """`frames` frames of CONFIG into out, its EXR slices every FRAMES frames: a run
+    stopped early keeps the config's schedule (issue 35), and the record holds frame
+    FRAMES's slice (the config's every 12 would write none in 4 frames)."""
     from treewind.config import load_config
     from treewind.simulation import Simulation
 
-    Simulation(load_config(CONFIG), out).run(frames=frames)
+    config = load_config(CONFIG)
+    exr = config.output.exr.model_copy(update={"every": FRAMES})
+    config = config.model_copy(update={"output": config.output.model_copy(update={"exr": exr})})
+    Simulation(config, out).run(frames=frames)
     return out
 
 
