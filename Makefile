@@ -42,9 +42,10 @@ demo: install
 	@echo "  analysis/ (stats.json, stats.csv, plots), quaking_aspen.glb (the tree at rest),"
 	@echo "  noise.exr/.png and spectrum.png"
 
-# The whole suite, numba compilation included; the 15 slowest tests are listed at the end.
+# The whole suite, numba compilation included, in one process per core (pytest-xdist;
+# a test file's tests stay in one process); the 15 slowest tests are listed at the end.
 test: install
-	$(BIN)/python -m pytest --durations=15
+	$(BIN)/python -m pytest -n auto --dist loadfile --durations=15
 
 lint: install
 	$(BIN)/ruff check treewind tests benchmarks

@@ -1,9 +1,10 @@
 """The outputs of a prescribed run against its record: a refactor changes no result.
 
 `configs/aspen_light_wind_prescribed.yaml` for its first 4 frames (every cache array, the
-animated glTF and the EXR slice of frame 4, written every 4 frames) against tests/data/golden_prescribed.json and .npz
-(`tests/golden.py`): bit for bit on a host with the recorded numeric signature (numpy,
-numba, the C library, numpy's SIMD targets, numba's CPU), and within the round-off
+animated glTF and the EXR slice of frame 4, written every 4 frames) against
+tests/data/golden_prescribed.json and .npz (`tests/golden.py`): bit for bit on a host
+with the recorded numeric signature (numpy, numba, the C library, numpy's SIMD targets,
+numba's CPU), and within the round-off
 between hosts elsewhere (`golden.TOLERANCE`, 1e-9 of each array's scale, plus one ulp
 of a float32 array's dtype).
 

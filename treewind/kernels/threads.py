@@ -56,7 +56,8 @@ PARALLEL_MIN_SECONDS = 2e-3
 #: sort_cells (the reseeding's classification, counts and placement, per particle) is
 #: estimated from the stage's time. Issue 20's second part: k_eps (the step rewritten with
 #: the addition theorems) and cell_mean_tke (the sorted layout's slab kernel) on a day
-#: sample_velocity took 242 ns (scaled by 55/242).
+#: sample_velocity took 242 ns (scaled by 55/242). tree_spin (issue 35: a rotation and a sum
+#: per segment) is estimated at an eighth of sample_velocity's trilinear sample.
 SERIAL_SECONDS_PER_ITEM = {
     "divergence": 0.6e-9,
     "pcg": 3.4e-9,
@@ -78,6 +79,7 @@ SERIAL_SECONDS_PER_ITEM = {
     "drag": 6.6e-9,
     "noise": 38e-9,
     "articulated": 780e-9,
+    "tree_spin": 10e-9,
     "independent": 950e-9,
     "closure_cells": 5.4e-9,
     "eddy_viscosity": 1.0e-9,

@@ -873,9 +873,13 @@ class BranchDynamics:
         if self.model != "articulated":
             return 1
         f = self.forest
-        tree_spin(
-            f.tree_first, f.parent, self.rotation, self.joint_velocity, self._spin, self._spins
-        )
+        # the trees are the parallel blocks, as in the step; a region a step for one
+        # small tree cost more than the walk (a twig's 10,000 steps: 13 s -> 320 s with
+        # the other core busy)
+        with threads_for("tree_spin", f.segment_count if f.tree_count > 1 else 0):
+            tree_spin(
+                f.tree_first, f.parent, self.rotation, self.joint_velocity, self._spin, self._spins
+            )
         fastest = float(self._spins.max()) if len(self._spins) else 0.0
         if not np.isfinite(fastest):
             return 1
