@@ -12,10 +12,12 @@ VALIDATOR := tools/node_modules/gltf-validator/package.json
 
 install: $(STAMP) $(VALIDATOR)
 
+# --no-compile: Python compiles the modules it imports when it first imports them,
+# instead of pip compiling every installed module (36 s of a fresh set-up's 104 s)
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet --no-compile -e '.[test]'
 	touch $(STAMP)
 
 # The Khronos glTF validator (npm), used by the tests; they skip it without Node.
