@@ -19,6 +19,7 @@ def pytest_configure(config):
 
         numba.set_num_threads(1)
 
+
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 SHARED_REF = PROJECT_ROOT.parent / "shared" / "ref"
 

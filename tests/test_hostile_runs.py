@@ -496,3 +496,21 @@ def test_csv_rows_may_come_in_any_order(tmp_path):
     a, b = from_csv(tmp_path / "sorted.csv"), from_csv(tmp_path / "shuffled.csv")
     assert np.array_equal(a.t, b.t) and np.array_equal(a.position, b.position)
     assert np.all(np.diff(a.t) > 0)
+
+
+def test_frames_load_in_many_threads_at_once(made_run):
+    """CPython 3.11's ast.literal_eval (numpy's npy header parser) raised "SystemError:
+    AST constructor recursion depth mismatch" when two threads parsed at once: the
+    glTF writer's frame loading pool, once in four clean-clone runs (issue 35). The
+    headers are parsed one at a time; the arrays are the same as read alone."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    run = open_run(made_run)
+    alone = {n: run.arrays(n, ("joint_rotation", "segment_tip")) for n in run.frame_numbers}
+    frames = run.frame_numbers * 40
+    with ThreadPoolExecutor(8) as pool:
+        loaded = list(pool.map(lambda n: (n, run.arrays(n, ("joint_rotation", "segment_tip"))),
+                               frames))  # fmt: skip
+    for n, arrays in loaded:
+        for key, value in arrays.items():
+            assert np.array_equal(value, alone[n][key]) and value.flags.writeable, (n, key)

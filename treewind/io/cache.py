@@ -30,6 +30,7 @@ import math
 import os
 import re
 import struct
+import threading
 import zipfile
 import zlib
 from collections.abc import Iterator
@@ -172,8 +173,7 @@ def load_npz(
         members = _checked_members(archive, path, layout, sizes)
         arrays = {}
         for key, member in members.items():
-            with archive.open(member) as stream:
-                arrays[key] = np.lib.format.read_array(stream, allow_pickle=False)
+            arrays[key] = _read_member(key, archive, member)
             if finite and arrays[key].dtype.kind == "f":
                 _check_finite(key, arrays[key])
     return arrays
@@ -255,17 +255,45 @@ def _checked_members(archive: zipfile.ZipFile, path: Path, layout, sizes) -> dic
     return {key: members[key] for key in keys}
 
 
-def _check_header(key, archive, member, file_bytes: int, spec, known: dict) -> None:
-    """The array `key` as its npy header declares it: no Python objects; the bytes
-    declared are the member's, which the file can hold; the dtype kind and shape of
-    `spec` at the sizes `known` (a named size not yet known is taken from here)."""
-    with archive.open(member) as stream:
+#: numpy parses an npy header with ast.literal_eval, which CPython 3.11 cannot run in two
+#: threads at once: "SystemError: AST constructor recursion depth mismatch", seen when the
+#: glTF writer's thread pool loaded frames (the clean-clone suite, 1 run in 4). Headers
+#: are parsed one at a time; the arrays' bytes are still read in parallel.
+_HEADER_LOCK = threading.Lock()
+
+
+def _read_header(key: str, stream) -> tuple[tuple, bool, np.dtype]:
+    """(shape, fortran_order, dtype) of the npy member open in `stream`, which is left
+    at the first byte of the data."""
+    with _HEADER_LOCK:
         version = np.lib.format.read_magic(stream)
         if version not in ((1, 0), (2, 0)):
             raise _Damage(f"{key} has an npy header of version {version}, not 1.0 or 2.0")
         read = np.lib.format.read_array_header_1_0 if version == (1, 0) else (
             np.lib.format.read_array_header_2_0)  # fmt: skip
-        shape, _, dtype = read(stream)
+        return read(stream)
+
+
+def _read_member(key: str, archive, member) -> np.ndarray:
+    """The array of a member `_check_header` passed: its header (`_read_header`), then its
+    bytes, read to the member's end (where zipfile checks the CRC-32)."""
+    with archive.open(member) as stream:
+        shape, fortran, dtype = _read_header(key, stream)
+        count = math.prod(shape)
+        data = stream.read(count * dtype.itemsize)
+        if len(data) != count * dtype.itemsize or stream.read(1):
+            raise _Damage(f"{key} holds other than the {count * dtype.itemsize:,} bytes declared")
+    array = np.empty(count, dtype=dtype)  # writable, as np.load's
+    array[:] = np.frombuffer(data, dtype=dtype, count=count)
+    return array.reshape(shape, order="F" if fortran else "C")
+
+
+def _check_header(key, archive, member, file_bytes: int, spec, known: dict) -> None:
+    """The array `key` as its npy header declares it: no Python objects; the bytes
+    declared are the member's, which the file can hold; the dtype kind and shape of
+    `spec` at the sizes `known` (a named size not yet known is taken from here)."""
+    with archive.open(member) as stream:
+        shape, _, dtype = _read_header(key, stream)
         declared = stream.tell() + math.prod(shape) * dtype.itemsize
     if dtype.hasobject:
         raise _Damage(f"{key} holds pickled Python objects, which a cache never does")
