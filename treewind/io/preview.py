@@ -188,18 +188,17 @@ def iter_geometry(
         only.segment_speed, only.leaf_speed = np.zeros(len(only.tip)), np.zeros(len(only.leaf))
         yield only
         return
+    loaded = {}  # a frame read ahead, by index
     if start == 0:  # the first frame: its speeds to the second
         first = frame_geometry(run, frames[0], selection)
-        second = frame_geometry(run, frames[1], selection)
-        first.segment_speed, first.leaf_speed = speeds(first, second)
+        loaded[1] = frame_geometry(run, frames[1], selection)
+        first.segment_speed, first.leaf_speed = speeds(first, loaded[1])
         yield first
         previous, start = first, 1
     else:
-        previous, second = frame_geometry(run, frames[start - 1], selection), None
+        previous = frame_geometry(run, frames[start - 1], selection)
     for k in range(start, stop):
-        current = second if (k == 1 and second is not None) else frame_geometry(
-            run, frames[k], selection
-        )  # fmt: skip
+        current = loaded.pop(k, None) or frame_geometry(run, frames[k], selection)
         current.segment_speed, current.leaf_speed = speeds(previous, current)
         yield current
         previous = current
