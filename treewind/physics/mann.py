@@ -153,6 +153,17 @@ def particle_grid_filter(k1, k2, k3, h: float):
     return out
 
 
+#: wave numbers a batch of k1 planes holds in `mann_box` (about 40 float64 temporaries
+#: of this size, 20 MB): few enough Python steps that a 4096-plane box is not made one
+#: plane at a time (4,096 passes of a few hundred wave numbers took 2.4 of its 3.6 s)
+BATCH_WAVE_NUMBERS = 65536
+
+
+def _planes_per_batch(n2: int, n3: int) -> int:
+    """k1 planes of (n2, n3/2 + 1) wave numbers in one batch of `mann_box`."""
+    return max(1, BATCH_WAVE_NUMBERS // (n2 * (n3 // 2 + 1)))
+
+
 def mann_box(
     shape: tuple[int, int, int],
     spacing: tuple[float, float, float],
@@ -209,16 +220,22 @@ def mann_box(
     near3 = np.flatnonzero(np.fft.rfftfreq(n3) * n3 <= AVERAGED_CELLS)
     dk2, dk3 = 2.0 * np.pi / (n2 * d2), 2.0 * np.pi / (n3 * d3)
     offsets = np.linspace(-1.0, 1.0, CELL_SAMPLES)
-    for a in range(n1):  # one plane of k1 at a time: the tensor is (3, 3, n2, n3/2+1)
+    planes = _planes_per_batch(n2, n3)
+    for first in range(0, n1, planes):  # a batch of k1 planes at a time: the tensor is
+        # (3, 3, planes, n2, n3/2+1); every operation is per wave number, so the batch's
+        # size changes no bit
+        batch = slice(first, min(first + planes, n1))
         # i C: C is odd in k, so i C n is Hermitian (a real field)
-        root = _tensor_root(k1[a], k2, k3, length, gamma) * 1j
-        if abs(k1[a]) < AVERAGED_K1 / length:
-            near = _cell_mean_root(k1[a], k2[near2, 0], k3[0, near3], dk2, dk3, offsets,
-                                   length, gamma)  # fmt: skip
-            root[:, :, near2[:, None], near3[None, :]] = near  # even in k: B n is Hermitian
-        n = [spectra[j][a].copy() for j in range(3)]  # this plane's noise
+        root = _tensor_root(k1[batch, None, None], k2[None], k3[None], length, gamma) * 1j
+        for b, a in enumerate(range(batch.start, batch.stop)):
+            if abs(k1[a]) < AVERAGED_K1 / length:
+                near = _cell_mean_root(k1[a], k2[near2, 0], k3[0, near3], dk2, dk3, offsets,
+                                       length, gamma)  # fmt: skip
+                # even in k: B n is Hermitian
+                root[:, :, b, near2[:, None], near3[None, :]] = near
+        n = [spectra[j][batch].copy() for j in range(3)]  # these planes' noise
         for i in range(3):
-            spectra[i][a] = level * (root[i, 0] * n[0] + root[i, 1] * n[1] + root[i, 2] * n[2])
+            spectra[i][batch] = level * (root[i, 0] * n[0] + root[i, 1] * n[1] + root[i, 2] * n[2])
     # the Nyquist planes of even sizes are their own mirror: no Hermitian partner holds
     # their C's sign, so they are left empty (their share of the variance is ~(kL)^-2/3)
     for i in range(3):
@@ -237,16 +254,20 @@ def mann_box(
         twice[-1] = 1.0
     whole, cut = np.zeros(3), np.zeros(3)
     if grid_cell is not None:
-        for a in range(n1):  # plane by plane: no (n1, n2, n3/2+1) temporaries
-            beyond = k1[a] ** 2 + k2**2 + k3**2 > (np.pi / (2.0 * grid_cell)) ** 2
+        for first in range(0, n1, planes):  # batch by batch: no (n1, n2, n3/2+1)
+            # temporaries; the sums go plane by plane, in the planes' order
+            batch = slice(first, min(first + planes, n1))
+            ka = k1[batch, None, None]
+            beyond = ka**2 + k2**2 + k3**2 > (np.pi / (2.0 * grid_cell)) ** 2
             # the particle-to-grid hat's filter, taken out of what is kept
-            gain = 1.0 / particle_grid_filter(k1[a], k2, k3, grid_cell)
+            gain = 1.0 / particle_grid_filter(ka, k2, k3, grid_cell)
             for i in range(3):
-                power = twice * np.abs(spectra[i][a]) ** 2
-                whole[i] += power.sum()
-                cut[i] += power[beyond].sum()
-                spectra[i][a][beyond] = 0.0
-                spectra[i][a] *= gain
+                power = twice * np.abs(spectra[i][batch]) ** 2
+                for b in range(power.shape[0]):
+                    whole[i] += power[b].sum()
+                    cut[i] += power[b][beyond[b]].sum()
+                spectra[i][batch][beyond] = 0.0
+                spectra[i][batch] *= gain
         whole, cut = whole / (n1 * n2 * n3) ** 2, cut / (n1 * n2 * n3) ** 2
     velocity = np.empty((3, n1, n2, n3), dtype=np.float32)
     for i in range(3):
@@ -262,9 +283,8 @@ def mann_box(
         image = (n3 - np.arange(height + 1)) % n3
         mirrored = np.empty((3, n1, n2, height + 1), dtype=np.float32)
         for i, sign in enumerate((1.0, 1.0, -1.0)):
-            for k in range(height + 1):
-                plane = velocity[i, :, :, k] + np.float32(sign) * velocity[i, :, :, image[k]]
-                mirrored[i, :, :, k] = plane * np.float32(np.sqrt(0.5))
+            planes = velocity[i, :, :, : height + 1] + np.float32(sign) * velocity[i][:, :, image]
+            mirrored[i] = planes * np.float32(np.sqrt(0.5))
         mirrored[2, :, :, 0] = 0.0  # exactly: the planes are their own images there
         mirrored[2, :, :, height] = 0.0
         velocity = mirrored
