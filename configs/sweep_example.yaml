@@ -24,3 +24,4 @@ output: out/sweep_example
 analyze:                     # what `treewind analyze` summarises of each run
   start: 1.0                 # s: skip the first second (the wind meeting the tree)
   select: tips
+  plots: true                # each run's PNG plots too (about 3 s a run)

@@ -114,12 +114,20 @@ def test_analyze_one_run_writes_stats_and_plots(two_runs, tmp_path):
     assert 0 < stats["metrics"]["all"]["straightness"]["median"] <= 1
     lines = (tmp_path / "stats.csv").read_text().splitlines()
     assert len(lines) == 1 + 3  # header, all, two trees
-    high = CliRunner().invoke(
-        cli, ["analyze", str(two_runs["with"]), "--select", "above:3", "-o", str(tmp_path / "h")]
-    )
+    high = CliRunner().invoke(cli, ["analyze", str(two_runs["with"]), "--select", "above:3",
+                                    "-o", str(tmp_path / "h"), "--no-plots"])  # fmt: skip
     assert high.exit_code == 0, high.output
     high_paths = json.loads((tmp_path / "h" / "stats.json").read_text())["with"]["paths"]
     assert 0 < high_paths < stats["paths"] * 20
+    # --no-plots: the same numbers, no PNG
+    bare = CliRunner().invoke(
+        cli, ["analyze", str(two_runs["with"]), "-o", str(tmp_path / "bare"), "--no-plots"]
+    )
+    assert bare.exit_code == 0 and "and plots" not in bare.output, bare.output
+    assert {p.name for p in (tmp_path / "bare").iterdir()} == {"stats.json", "stats.csv"}
+    for name in ("stats.json", "stats.csv"):
+        assert (tmp_path / "bare" / name).read_text() == (tmp_path / name).read_text()
+    assert not list((tmp_path / "h").glob("*.png"))
 
 
 def test_analyze_compares_two_runs(two_runs, tmp_path):

@@ -40,10 +40,12 @@ output:
 """
 
 
-def write_sweep(folder: Path, axes: str, extra: str = "") -> Path:
+def write_sweep(folder: Path, axes: str, extra: str = "", plots: bool = False) -> Path:
+    """A sweep over BASE; each run's analysis without its plots (3 s a run) unless asked."""
     (folder / "base.yaml").write_text(BASE)
     path = folder / "sweep.yaml"
-    path.write_text(f"base: base.yaml\naxes:\n{axes}\nanalyze: {{start: 0.1}}\n{extra}")
+    analyze = f"{{start: 0.1, plots: {str(plots).lower()}}}"
+    path.write_text(f"base: base.yaml\naxes:\n{axes}\nanalyze: {analyze}\n{extra}")
     return path
 
 
@@ -133,6 +135,7 @@ def test_two_by_two_sweep_on_a_local_cluster(two_by_two):
     for r in index["runs"]:
         run = open_run(sweep.output / r["dir"])
         assert len(run) == 12 and run.info["status"] == "complete"
+    assert not list(sweep.output.rglob("*.png"))  # the sweep asked for no plots
 
 
 def test_a_sweep_run_is_the_run_of_its_config(two_by_two, tmp_path):
@@ -151,7 +154,9 @@ def test_a_sweep_run_is_the_run_of_its_config(two_by_two, tmp_path):
 
 def test_a_failing_run_is_recorded_and_the_others_go_on(tmp_path):
     # a tree outside the wind box is refused when its run is set up, not before
-    path = write_sweep(tmp_path, "  trees[0].position: [[4.0, 0.0, 0.0], [40.0, 0.0, 0.0]]")
+    path = write_sweep(
+        tmp_path, "  trees[0].position: [[4.0, 0.0, 0.0], [40.0, 0.0, 0.0]]", plots=True
+    )
     result = CliRunner().invoke(
         cli, ["sweep", str(path), "-o", str(tmp_path / "out"), "--workers", "1"]
     )
@@ -161,6 +166,7 @@ def test_a_failing_run_is_recorded_and_the_others_go_on(tmp_path):
     assert ok["status"] == "complete" and bad["status"] == "failed"
     assert "outside" in bad["error"]
     assert "Traceback" in (tmp_path / "out" / "runs" / "run-0001" / "error.txt").read_text()
+    assert (tmp_path / "out" / "runs" / "run-0000" / "analysis" / "tip_spectrum.png").is_file()
     assert "run-0001 failed" in result.output
     with (tmp_path / "out" / "sweep.csv").open() as f:
         rows = list(csv.DictReader(f))
@@ -170,7 +176,7 @@ def test_a_failing_run_is_recorded_and_the_others_go_on(tmp_path):
 def test_resume_after_the_sweep_is_killed(tmp_path):
     """Kill the whole sweep (driver and workers) once its first run is done: --resume
     keeps that run as it is and completes the rest."""
-    path = write_sweep(tmp_path, "  wind.event[0].speed: [3.0, 4.0, 5.0]")
+    path = write_sweep(tmp_path, "  wind.event[0].speed: [3.0, 4.0]")
     out = tmp_path / "out"
     cmd = [
         sys.executable,
@@ -203,19 +209,19 @@ def test_resume_after_the_sweep_is_killed(tmp_path):
         cli, ["sweep", str(path), "-o", str(out), "--resume", "--workers", "1"]
     )
     assert result.exit_code == 0, result.output
-    assert "1 of 3 runs already complete" in result.output
+    assert "1 of 2 runs already complete" in result.output
     assert first.stat().st_mtime_ns == kept
     index = json.loads((out / "sweep.json").read_text())
-    assert index["counts"] == {"complete": 3}
+    assert index["counts"] == {"complete": 2}
     # and resuming a finished sweep runs nothing
     again = CliRunner().invoke(cli, ["sweep", str(path), "-o", str(out), "--resume"])
-    assert again.exit_code == 0 and "3 of 3 runs already complete" in again.output
+    assert again.exit_code == 0 and "2 of 2 runs already complete" in again.output
     # without --resume an existing sweep is not overwritten
     fresh = CliRunner().invoke(cli, ["sweep", str(path), "-o", str(out)])
     assert fresh.exit_code == 2 and "--resume" in fresh.output
     # a sweep edited into an invalid one is refused, and its runs' configs stay as they ran
     ran = (out / "runs" / "run-0000" / "config.yaml").read_text()
-    path.write_text(path.read_text().replace("[3.0, 4.0, 5.0]", "[-3.0, 4.0, 5.0]"))
+    path.write_text(path.read_text().replace("[3.0, 4.0]", "[-3.0, 4.0]"))
     edited = CliRunner().invoke(cli, ["sweep", str(path), "-o", str(out), "--resume"])
     assert edited.exit_code == 2 and "greater than or equal to 0" in edited.output
     assert (out / "runs" / "run-0000" / "config.yaml").read_text() == ran

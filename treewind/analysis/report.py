@@ -77,9 +77,11 @@ def analyze(
     band: tuple = NOISE_BAND,
     warn=None,
     step: float | None = None,
+    plots_too: bool = True,
 ) -> dict:
     """Analyse `sources` (`load_source`) into `out_dir`; returns the report of
-    stats.json. Every source is read and checked before any output is written. A run's
+    stats.json. plots_too: also the PNG plots (about 3 s; a sweep of many runs may want
+    only the numbers). Every source is read and checked before any output is written. A run's
     frames that are missing from its cache or damaged are skipped (`tracks.from_run`):
     warn(line), when given, is called with a line naming them as soon as the run is
     read, and stats.json lists them under 'frames_skipped'."""
@@ -113,14 +115,18 @@ def analyze(
             rows = tree_loads(run, frames, tracks.wind)
             entry["trees"] = rows
             entry["stand"] = stand_sheltering(rows)
-            moment = np.stack(
-                [np.hypot(*run.arrays(f, ("base_moment",))["base_moment"][:, :2].T) for f in frames]
-            )
-            plots.plot_base_moments(tracks.t, moment, out / f"{label}_base_moment.png")
-        plots.plot_paths(tracks, v["length"], out / f"{label}_paths.png")
+            if plots_too:
+                moment = np.stack([
+                    np.hypot(*run.arrays(f, ("base_moment",))["base_moment"][:, :2].T)
+                    for f in frames
+                ])  # fmt: skip
+                plots.plot_base_moments(tracks.t, moment, out / f"{label}_base_moment.png")
+        if plots_too:
+            plots.plot_paths(tracks, v["length"], out / f"{label}_paths.png")
         report[label], values[label], loaded[label] = entry, v, tracks
-    plots.plot_metric_histograms(values, METRICS, out / "metrics_histograms.png")
-    plots.plot_tip_spectrum(loaded, out / "tip_spectrum.png")
+    if plots_too:
+        plots.plot_metric_histograms(values, METRICS, out / "metrics_histograms.png")
+        plots.plot_tip_spectrum(loaded, out / "tip_spectrum.png")
     labels = list(report)
     if len(labels) >= 2:
         first = labels[0]

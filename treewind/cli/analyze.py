@@ -33,8 +33,11 @@ from treewind.errors import short
               " metrics (sinuosity, E-max, direction autocorrelation), so that runs"
               " compare at one scale (default: each path's median raw step; sinuosity"
               " goes as 1/sqrt(step)).")  # fmt: skip
+@click.option("--plots/--no-plots", default=True, show_default=True,
+              help="Also write the PNG plots (about 3 s); --no-plots: stats.json and"
+              " stats.csv only.")  # fmt: skip
 @reports_input_errors
-def analyze(sources, out_dir, start, end, select, trees, units, band, step):
+def analyze(sources, out_dir, start, end, select, trees, units, band, step, plots):
     """Tortuosity of motion paths, sheltering and wind loads, with plots.
 
     Each SOURCE is a run folder written by 'treewind simulate', a CSV of recorded
@@ -75,7 +78,7 @@ def analyze(sources, out_dir, start, end, select, trees, units, band, step):
 
     report = run_analysis(
         list(sources), out_dir, start, end, select, list(trees) or None, units, (low, high), warn,
-        step,
+        step, plots,
     )  # fmt: skip
     for label, entry in report.items():
         if label == "comparisons":
@@ -105,7 +108,7 @@ def analyze(sources, out_dir, start, end, select, trees, units, band, step):
                 f"  {r['metric']:<27} {r['a']:10.4g} {r['b']:10.4g}  diff {r['difference']:+.4g}"
                 f"  [{r['ci_low']:+.4g}, {r['ci_high']:+.4g}]"
             )
-    click.echo(f"wrote stats.json, stats.csv and plots to {out_dir}")
+    click.echo(f"wrote stats.json, stats.csv{' and plots' if plots else ''} to {out_dir}")
 
 
 @cli.command()

@@ -63,6 +63,7 @@ class AnalyzeOptions(StrictModel):
     start: float | None = Field(None, ge=0, description="Window start, s (default: all).")
     end: float | None = Field(None, gt=0, description="Window end, s (default: all).")
     select: str = Field("tips", description="Tracks: tips | all | order:N | above:H.")
+    plots: bool = Field(True, description="Each run's PNG plots too (about 3 s a run).")
 
 
 class SweepSpec(StrictModel):

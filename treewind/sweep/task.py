@@ -77,9 +77,10 @@ def run_task(task: dict) -> dict:
         record["frames"] = sim.run(resume=resume)
         from treewind.analysis.report import analyze
 
-        options = task.get("analyze") or {}
+        options = dict(task.get("analyze") or {})
+        plots_too = options.pop("plots", True)
         with _PLOTTING:
-            report = analyze([str(run_dir)], run_dir / "analysis", **options)
+            report = analyze([str(run_dir)], run_dir / "analysis", **options, plots_too=plots_too)
         record["summary"] = summarise(next(iter(report.values())))
         record["status"] = "complete"
         (run_dir / "error.txt").unlink(missing_ok=True)
