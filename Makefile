@@ -46,8 +46,10 @@ demo: install
 
 # The whole suite, numba compilation included, in one process per core (pytest-xdist;
 # a test file's tests stay in one process); the 15 slowest tests are listed at the end.
+# The reference-scale tests (marker `reference`: whole species trees for seconds of
+# simulated time) run in `make validate`.
 test: install
-	$(BIN)/python -m pytest -n auto --dist loadfile --durations=15
+	$(BIN)/python -m pytest -n auto --dist loadfile --durations=15 -m "not reference"
 
 lint: install
 	$(BIN)/ruff check treewind tests benchmarks
@@ -56,9 +58,11 @@ bench: install
 	$(BIN)/python benchmarks/run.py
 
 validate: install
+	$(BIN)/python -m pytest -n auto --dist loadfile -m reference
 	$(BIN)/python validation/run.py
 
 validate-slow: install
+	$(BIN)/python -m pytest -n auto --dist loadfile -m reference
 	$(BIN)/python validation/run.py --slow
 
 clean:

@@ -16,7 +16,7 @@ from joint_space import joint_space_mass
 from treewind import quaternion as quat
 from treewind.kernels.buckling import guard_buckling
 from treewind.parameters import default_branch_parameters, default_drag_parameters
-from treewind.physics.branches import BranchDynamics, build_forest
+from treewind.physics.branches import BranchDynamics, build_forest, tree_mechanics
 from treewind.physics.drag import SegmentDrag
 from treewind.scene import default_leaves, default_wood
 from treewind.state import Stand
@@ -223,6 +223,28 @@ def willow():
     return tree, forest
 
 
+def test_a_willow_of_eight_limbs_stands_still_under_its_weight():
+    """The weeping willow with 8 of its 25 limbs (20,481 segments; the whole tree's test
+    below is `make validate`'s), 4 s at rest with its weight at 1/96 s steps: every
+    joint within 1e-6 rad of the drawn pose. The guard stiffens some of its joints;
+    with a guard that stiffens none, its upright shoots buckle from round-off: 5e-4 rad
+    at 3 s, 1.5 rad at 4 s (measured; with 4 limbs nothing buckles either way, so 8)."""
+    spec = TreeSpec(kind="weberpenn", species="weeping_willow", leaves=default_leaves(),
+                    material=default_wood(), species_wood=True, refine_trunk=True,
+                    params={"1Branches": 8})  # fmt: skip
+    params = default_branch_parameters(**DRAWN)
+    tree = build_tree(spec, 0)
+    assert tree_mechanics(tree, params).stiffened > 0
+    forest = build_forest(stand_of(tree), params)
+    dyn = BranchDynamics(forest, "articulated")
+    m = forest.segment_count
+    for _ in range(384):
+        dyn.step(np.zeros((m, 3)), dyn.base.copy(), 1 / 96)
+    angle = 2 * np.arccos(np.clip(np.abs(dyn.joint_rotation[:, 0]), 0, 1))
+    assert angle.max() < 1e-6
+
+
+@pytest.mark.reference  # 64,776 segments: 36-44 s each (make validate)
 def test_the_weeping_willow_stands_still_under_its_weight(willow):
     """4 s at rest with its weight at 1/96 s steps: every joint within 1e-6 rad of the
     drawn pose. Before the guard factored the weight's stiffness with the subtrees free
@@ -237,6 +259,7 @@ def test_the_weeping_willow_stands_still_under_its_weight(willow):
     assert angle.max() < 1e-6
 
 
+@pytest.mark.reference  # 64,776 segments: 36-44 s each (make validate)
 def test_the_weeping_willow_in_a_gale_at_one_step_a_frame(willow):
     """9 m/s (ramped over 0.5 s) with its weight, 24 steps/s, 4 s: its whips flail but
     stay bounded (joint rates measured up to 32 rad/s; the steps split 7x on average,
