@@ -18,6 +18,48 @@ def pytest_configure(config):
         import numba
 
         numba.set_num_threads(1)
+    if os.environ.get("TREEWIND_COMPILE_LOG"):
+        _log_numba_compilations(Path(os.environ["TREEWIND_COMPILE_LOG"]))
+
+
+def _log_numba_compilations(log_path: Path) -> None:
+    """Append one JSON line per numba compilation (a cache miss) to `log_path`.
+
+    A profiling aid for the suite's time (`TREEWIND_COMPILE_LOG=/tmp/c.jsonl make
+    test`): each line names the process, the test running, the kernel, its argument
+    types, whether it was compiled for another kernel (nested), and the seconds it
+    took, so that kernels compiled by both processes, or once per signature, show.
+    """
+    import json
+    import threading
+    import time
+
+    from numba.core import event
+
+    depth = threading.local()
+
+    class CompileLog(event.Listener):
+        def on_start(self, ev):
+            stack = getattr(depth, "stack", None)
+            if stack is None:
+                stack = depth.stack = []
+            stack.append(time.perf_counter())
+
+        def on_end(self, ev):
+            started = depth.stack.pop()
+            dispatcher = ev.data["dispatcher"]
+            record = {
+                "worker": os.environ.get("PYTEST_XDIST_WORKER", "main"),
+                "test": os.environ.get("PYTEST_CURRENT_TEST", ""),
+                "kernel": f"{dispatcher.py_func.__module__}.{dispatcher.py_func.__qualname__}",
+                "args": str(ev.data["args"]),
+                "nested": bool(depth.stack),
+                "seconds": round(time.perf_counter() - started, 3),
+            }
+            with open(log_path, "a") as log:
+                log.write(json.dumps(record) + "\n")
+
+    event.register("numba:compile", CompileLog())
 
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
