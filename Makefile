@@ -45,11 +45,13 @@ demo: install
 	@echo "  noise.exr/.png and spectrum.png"
 
 # The whole suite, numba compilation included, in one process per core (pytest-xdist;
-# a test file's tests stay in one process); the 15 slowest tests are listed at the end.
+# a test file's tests stay in one process, the files handed out in the order of
+# tests/conftest.py's FILE_ORDER); the 15 slowest tests are listed at the end.
 # The reference-scale tests (marker `reference`: whole species trees for seconds of
 # simulated time) run in `make validate`.
 test: install
-	$(BIN)/python -m pytest -n auto --dist loadfile --durations=15 -m "not reference"
+	$(BIN)/python -m pytest -n auto --dist loadfile --no-loadscope-reorder --durations=15 \
+	    -m "not reference"
 
 lint: install
 	$(BIN)/ruff check treewind tests benchmarks

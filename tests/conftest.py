@@ -62,6 +62,46 @@ def _log_numba_compilations(log_path: Path) -> None:
     event.register("numba:compile", CompileLog())
 
 
+#: The order in which `make test` hands the test files to its two processes (pytest-xdist
+#: with --dist loadfile --no-loadscope-reorder gives the next file to the first process
+#: that is free). From a clean clone numba compiles ~400 s of kernels, and two processes
+#: that meet the same kernel at once both compile it (93 s of them did). So the first
+#: files split the two big families: the FLIP wind's (multigrid, transfers) in one
+#: process, the branches' (articulated and independent steps, growth, buckling) in the
+#: other; then the coupled runs, longest first, so that the last files are short ones.
+#: Files not named follow in collection order.
+FILE_ORDER = [
+    # the FLIP wind's kernels (~100 s to compile), in the first process
+    "test_flip.py",
+    # the branches' and the trees' kernels (~100 s), in the second, while the first
+    # compiles the wind's
+    "test_articulated_step.py",
+    "test_branch_dynamics.py",
+    "test_tree_mechanics.py",
+    "test_weberpenn.py",
+    # the coupled runs (exchange, k-epsilon, LES), longest first
+    "test_hostile_runs.py",
+    "test_tree_cli_scene.py",
+    "test_reproducible.py",
+    "test_inflow.py",
+    "test_turbulence.py",
+    "test_sweep.py",
+    "test_analyze.py",
+    "test_exchange.py",
+    "test_simulate.py",
+    "test_config_fuzz.py",
+    "test_gltf_anim.py",
+    "test_golden_run.py",
+]
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """Sort the tests by `FILE_ORDER` of their files (stable: a file's own order
+    stays)."""
+    rank = {name: i for i, name in enumerate(FILE_ORDER)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+
+
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 SHARED_REF = PROJECT_ROOT.parent / "shared" / "ref"
 
