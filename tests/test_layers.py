@@ -86,3 +86,13 @@ def test_the_cycle_finder_finds_a_cycle():
         "trees",
         "config",
     ]
+
+
+def test_the_suites_file_order_names_only_files_that_exist():
+    """conftest's FILE_ORDER (the order `make test` hands files to its processes) names
+    test files that exist: a renamed file would silently lose its place."""
+    from conftest import FILE_ORDER
+
+    tests = Path(__file__).resolve().parent
+    assert len(set(FILE_ORDER)) == len(FILE_ORDER)
+    assert [name for name in FILE_ORDER if not (tests / name).is_file()] == []

@@ -27,32 +27,52 @@ _UNARY = ["float32(float32)", "float64(float64)"]
 _BINARY = ["float32(float32, float32)", "float64(float64, float64)"]
 
 
-@vectorize(_UNARY, cache=True)
-def sin(x):
+def _sin(x):
     """sin x (rad)."""
     return math.sin(x)
 
 
-@vectorize(_UNARY, cache=True)
-def cos(x):
+def _cos(x):
     """cos x (rad)."""
     return math.cos(x)
 
 
-@vectorize(_UNARY, cache=True)
-def log(x):
+def _log(x):
     """The natural logarithm of x."""
     return math.log(x)
 
 
-@vectorize(_BINARY, cache=True)
-def power(x, y):
+def _power(x, y):
     """x ** y (the C library's pow; numpy's `**` takes SIMD `power` for exponents other
     than -1, 0, 0.5, 1 and 2)."""
     return math.pow(x, y)
 
 
-@vectorize(_BINARY, cache=True)
-def arctan2(y, x):
+def _arctan2(y, x):
     """The angle of (x, y) in (-pi, pi], rad."""
     return math.atan2(y, x)
+
+
+#: name -> (signatures, scalar function) of each ufunc
+_UFUNCS = {
+    "sin": (_UNARY, _sin),
+    "cos": (_UNARY, _cos),
+    "log": (_UNARY, _log),
+    "power": (_BINARY, _power),
+    "arctan2": (_BINARY, _arctan2),
+}
+
+__all__ = list(_UFUNCS)
+
+
+def __getattr__(name: str):
+    """Each ufunc is made on first use (PEP 562): `vectorize` loads its compiled
+    signatures when called, and the five took 1.8 s of every process's import of
+    treewind (a `treewind --help` waited for them) whether it used them or not."""
+    if name not in _UFUNCS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    signatures, scalar = _UFUNCS[name]
+    ufunc = vectorize(signatures, cache=True)(scalar)
+    ufunc.__doc__ = scalar.__doc__
+    globals()[name] = ufunc  # later lookups find it without this function
+    return ufunc
