@@ -357,8 +357,10 @@ def v_cycle(r0, diag, ax, ay, az, xs, rs, bottom_inverse, y_periodic, sweeps, we
         x = xs[lev]
         x[:] = 0.0
         for _ in range(sweeps):
-            _smooth(lev, 0, x, rs[lev], diag[lev], ax[lev], ay[lev], az[lev], y_periodic)
-            _smooth(lev, 1, x, rs[lev], diag[lev], ax[lev], ay[lev], az[lev], y_periodic)
+            # red then black; the colour a run-time int, not a literal: one compiled
+            # smoother for both colours instead of two (6 s of compilation)
+            for colour in range(2):
+                _smooth(lev, colour, x, rs[lev], diag[lev], ax[lev], ay[lev], az[lev], y_periodic)
         _restrict(lev, x, rs[lev], diag[lev], ax[lev], ay[lev], az[lev], y_periodic, rs[lev + 1])
     # the coarsest level: x = A^-1 r
     bottom_r = rs[levels - 1].ravel()
@@ -373,8 +375,9 @@ def v_cycle(r0, diag, ax, ay, az, xs, rs, bottom_inverse, y_periodic, sweeps, we
         x = xs[lev]
         _prolong(x, xs[lev + 1], weight)
         for _ in range(sweeps):
-            _smooth(lev, 1, x, rs[lev], diag[lev], ax[lev], ay[lev], az[lev], y_periodic)
-            _smooth(lev, 0, x, rs[lev], diag[lev], ax[lev], ay[lev], az[lev], y_periodic)
+            for black_first in range(2):  # black (1), then red (0)
+                colour = 1 - black_first
+                _smooth(lev, colour, x, rs[lev], diag[lev], ax[lev], ay[lev], az[lev], y_periodic)
 
 
 # --- the solver --------------------------------------------------------------------------
