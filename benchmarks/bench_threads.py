@@ -335,8 +335,9 @@ def _branch_call(kb, model, f, d, force, point):
 
         def call():
             kb.articulated_step(
-                f.tree_first, f.parent, f.rest_offset, f.rest_rotation, f.mass, f.com_local,
-                f.inertia_local, f.stiffness, f.damping, d.joint_rotation, d.joint_velocity,
+                f.tree_first, np.ones(f.tree_count, dtype=np.int64), f.parent, f.rest_offset,
+                f.rest_rotation, f.mass, f.com_local, f.inertia_local, f.stiffness,
+                f.damping, d.joint_rotation, d.joint_velocity,
                 d.joint_accel, force, point, jacobian, applied, d._torque, f.gravity,
                 f.preload, f.rotational_arm2, 0.0, 1 / 96, d.base, d.rotation, d.base_load,
                 *d._scratch,

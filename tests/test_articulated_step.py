@@ -279,3 +279,36 @@ def test_the_weeping_willow_in_a_gale_at_one_step_a_frame(willow):
         largest = max(largest, float(np.abs(dyn.joint_velocity).max()))
     assert np.isfinite(dyn.joint_rotation).all()
     assert largest < 100.0
+
+
+def test_each_tree_of_a_stand_is_split_by_its_own_spin_and_steps_as_it_would_alone():
+    """The branch step splits each tree's step by the tree's own fastest spin (issue
+    34: the 18-tree stand split every tree as finely as its fastest one): a whip
+    spinning at 20 rad/s and one at rest take different splits in one stand, and each
+    comes out bit for bit as it does stepped alone."""
+    params = default_branch_parameters(**DRAWN)
+    trees, positions = [whip(12), whip(12)], np.array([[0.0, 0.0, 0.0], [3.0, 0.0, 0.0]])
+    stand = Stand(trees=trees, position=positions, rotation=np.zeros(2))
+    both = BranchDynamics(build_forest(stand, params), "articulated")
+    alone = [
+        BranchDynamics(build_forest(Stand([t], p[None], np.zeros(1)), params), "articulated")
+        for t, p in zip(trees, positions, strict=True)
+    ]
+    both.joint_velocity[:12] = 20.0 / 12  # the first whip's tip spins at ~20 rad/s
+    alone[0].joint_velocity[:] = 20.0 / 12
+    h = 1 / 24
+    cycles = both.tree_subcycles(h)
+    assert cycles[0] > 1 and cycles[1] == 1, cycles
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        force = rng.normal(scale=0.05, size=(24, 3))
+        applied = both.step(force, both.base.copy(), h)
+        parts = [
+            a.step(force[12 * i : 12 * (i + 1)], a.base.copy(), h) for i, a in enumerate(alone)
+        ]
+        for i, a in enumerate(alone):
+            rows = slice(12 * i, 12 * (i + 1))
+            assert np.array_equal(applied[rows], parts[i])
+            for name in ("joint_rotation", "joint_velocity", "joint_accel", "base", "rotation"):
+                assert np.array_equal(getattr(both, name)[rows], getattr(a, name)), name
+            assert np.array_equal(both.base_load[i], a.base_load[0])

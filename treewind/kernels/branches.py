@@ -86,11 +86,12 @@ def posed_frames(parent, rest_offset, rest_rotation, joint_rotation, base, rotat
 
 def scratch_arrays(m: int) -> tuple:
     """Work space of `articulated_step` for m segments: S, v, c, IA, pA, U, Dinv, u, a,
-    W (each subtree's [mass, first moment of mass]), J (each joint's J_r(theta)) and T
-    (each joint's [theta, theta', theta''])."""
+    W (each subtree's [mass, first moment of mass]), J (each joint's J_r(theta)), T
+    (each joint's [theta, theta', theta'']), and the forces of a split step: F0, F1 (m,
+    3), what each cycle took (in turn), and Fsum (m, 3), their sum."""
     shapes = (
         (m, 6, 3), (m, 6), (m, 6), (m, 6, 6), (m, 6), (m, 6, 3), (m, 3, 3), (m, 3), (m, 6),
-        (m, 4), (m, 3, 3), (m, 9),
+        (m, 4), (m, 3, 3), (m, 9), (m, 3), (m, 3), (m, 3),
     )  # fmt: skip
     return tuple(np.empty(shape) for shape in shapes)
 
@@ -623,6 +624,7 @@ def tree_spin(tree_first, parent, rotation, joint_velocity, spin, out):
 @njit(cache=True, parallel=True)
 def articulated_step(
     tree_first,
+    cycles,
     parent,
     rest_offset,
     rest_rotation,
@@ -643,7 +645,7 @@ def articulated_step(
     preload,
     rotational_arm2,
     critical_above,
-    h,
+    dt,
     base,
     rotation,
     base_load,
@@ -659,10 +661,19 @@ def articulated_step(
     W,
     J,
     T,
+    F0,
+    F1,
+    Fsum,
 ):
-    """Advance every tree by h seconds (ABA + Newmark joints); trees run in parallel.
+    """Advance every tree by dt seconds (ABA + Newmark joints) in cycles[j] steps of
+    dt / cycles[j] each; the trees run in parallel.
 
     tree_first:    (t + 1,) int64, segment range of tree j is tree_first[j]..[j+1]-1
+    cycles:        (t,) int64 >= 1, the steps each tree's dt is split into (each tree's
+                   step is its own, so each is split by its own spin,
+                   `BranchDynamics.tree_subcycles`); the drag's linear model carries
+                   over, each cycle starting from the force the last one ended with,
+                   F0 - C (v' - v0), and applied is the cycles' mean
     parent:        (m,) int64, within the whole array; -1 at each root
     rest_offset:   (m, 3) m; rest_rotation: (m, 4) (see `posed_frames`)
     mass:          (m,) kg; com_local: (m, 3) m, COM in the segment frame
@@ -689,54 +700,61 @@ def articulated_step(
                    frequency with the articulated inertia it moves (0: never)
     base, rotation: (m, 3), (m, 4): in, the current pose (`posed_frames`); out, the new
     base_load:     (t, 6) written: per tree [moment about its base (N m); force (N)]
-    S, v, c, IA, pA, U, Dinv, u, a: float64 work space of `scratch_arrays(m)`, allocated
-                   once by the caller (at 70,000 segments it is 60 MB, too much to
-                   allocate every step)
+    S, v, c, IA, pA, U, Dinv, u, a, W, J, T, F0, F1, Fsum: float64 work space of
+                   `scratch_arrays(m)`, allocated once by the caller (at 70,000 segments
+                   it is 60 MB, too much to allocate every step)
     """
     t = tree_first.shape[0] - 1
     for j in prange(t):
-        _tree_step(
-            tree_first[j],
-            tree_first[j + 1],
-            parent,
-            base,
-            rotation,
-            mass,
-            com_local,
-            inertia_local,
-            stiffness,
-            damping,
-            joint_rotation,
-            joint_velocity,
-            joint_accel,
-            force,
-            force_point,
-            drag_jacobian,
-            applied,
-            torque,
-            gravity,
-            preload,
-            rotational_arm2,
-            critical_above,
-            h,
-            base_load[j],
-            S,
-            v,
-            c,
-            IA,
-            pA,
-            U,
-            Dinv,
-            u,
-            a,
-            W,
-            J,
-            T,
-        )
-        _pose_segments(
-            tree_first[j], tree_first[j + 1], parent, rest_offset, rest_rotation,
-            joint_rotation, base, rotation,
-        )  # fmt: skip
+        first, last, n = tree_first[j], tree_first[j + 1], cycles[j]
+        h = dt / n
+        if n == 1:
+            _tree_cycle(
+                first, last, parent, rest_offset, rest_rotation, base, rotation, mass,
+                com_local, inertia_local, stiffness, damping, joint_rotation, joint_velocity,
+                joint_accel, force, force_point, drag_jacobian, applied, torque, gravity,
+                preload, rotational_arm2, critical_above, h, base_load[j], S, v, c, IA, pA,
+                U, Dinv, u, a, W, J, T,
+            )  # fmt: skip
+            continue
+        for i in range(first, last):
+            Fsum[i, 0], Fsum[i, 1], Fsum[i, 2] = 0.0, 0.0, 0.0
+        for cycle in range(n):
+            source = force if cycle == 0 else (F0 if cycle % 2 == 1 else F1)
+            took = F0 if cycle % 2 == 0 else F1
+            _tree_cycle(
+                first, last, parent, rest_offset, rest_rotation, base, rotation, mass,
+                com_local, inertia_local, stiffness, damping, joint_rotation, joint_velocity,
+                joint_accel, source, force_point, drag_jacobian, took, torque, gravity,
+                preload, rotational_arm2, critical_above, h, base_load[j], S, v, c, IA, pA,
+                U, Dinv, u, a, W, J, T,
+            )  # fmt: skip
+            for i in range(first, last):
+                for d in range(3):
+                    Fsum[i, d] += took[i, d]
+        for i in range(first, last):
+            for d in range(3):
+                applied[i, d] = Fsum[i, d] / n
+
+
+@njit(cache=True)
+def _tree_cycle(
+    first, last, parent, rest_offset, rest_rotation, base, rotation, mass, com_local,
+    inertia_local, stiffness, damping, joint_rotation, joint_velocity, joint_accel, force,
+    force_point, drag_jacobian, applied, torque, gravity, preload, rotational_arm2,
+    critical_above, h, base_load, S, v, c, IA, pA, U, Dinv, u, a, W, J, T,
+):  # fmt: skip
+    """One articulated step of h of the tree of segments first..last-1, then its pose
+    (`articulated_step`'s arguments; base_load this tree's (6,) row)."""
+    _tree_step(
+        first, last, parent, base, rotation, mass, com_local, inertia_local, stiffness,
+        damping, joint_rotation, joint_velocity, joint_accel, force, force_point,
+        drag_jacobian, applied, torque, gravity, preload, rotational_arm2, critical_above,
+        h, base_load, S, v, c, IA, pA, U, Dinv, u, a, W, J, T,
+    )  # fmt: skip
+    _pose_segments(
+        first, last, parent, rest_offset, rest_rotation, joint_rotation, base, rotation
+    )  # fmt: skip
 
 
 # --- the independent model ----------------------------------------------------------

@@ -864,15 +864,19 @@ class BranchDynamics:
         """(m, 3) m, world tip of each segment."""
         return self.base + self.axis() * self.forest.length[:, None]
 
-    def subcycles(self, dt: float) -> int:
-        """Articulated steps the next dt takes: enough that the fastest segment turns by
-        at most `SPIN_PER_STEP` rad a step, at most `MAX_SUBCYCLES`. The velocity products
-        (Coriolis, gyroscopic) are explicit: the weeping willow's whips, with its weight,
-        in a 9 m/s wind ran away at 0.5 rad a step (at 96 and 24 steps/s) and at 0.2 (at
-        24 steps/s), and held at 0.1 (test_articulated_step)."""
-        if self.model != "articulated":
-            return 1
+    def tree_subcycles(self, dt: float) -> np.ndarray:
+        """(t,) int64: the articulated steps each tree's next dt takes: enough that its
+        fastest segment turns by at most `SPIN_PER_STEP` rad a step, at most
+        `MAX_SUBCYCLES` (1 for a tree whose spin is not finite, and for the independent
+        model). The velocity products (Coriolis, gyroscopic) are explicit: the weeping
+        willow's whips, with its weight, in a 9 m/s wind ran away at 0.5 rad a step (at
+        96 and 24 steps/s) and at 0.2 (at 24 steps/s), and held at 0.1
+        (test_articulated_step). The trees' steps are their own, so each tree is split
+        by its own spin, not the stand's fastest (issue 34: over the 18-tree stand's
+        first second, 0.78x the segment-steps)."""
         f = self.forest
+        if self.model != "articulated":
+            return np.ones(f.tree_count, dtype=np.int64)
         # the trees are the parallel blocks, as in the step; a region a step for one
         # small tree cost more than the walk (a twig's 10,000 steps: 13 s -> 320 s with
         # the other core busy)
@@ -880,10 +884,13 @@ class BranchDynamics:
             tree_spin(
                 f.tree_first, f.parent, self.rotation, self.joint_velocity, self._spin, self._spins
             )
-        fastest = float(self._spins.max()) if len(self._spins) else 0.0
-        if not np.isfinite(fastest):
-            return 1
-        return int(min(MAX_SUBCYCLES, max(1, np.ceil(fastest * dt / SPIN_PER_STEP))))
+        spins = np.where(np.isfinite(self._spins), self._spins, 0.0)
+        return np.clip(np.ceil(spins * dt / SPIN_PER_STEP), 1, MAX_SUBCYCLES).astype(np.int64)
+
+    def subcycles(self, dt: float) -> int:
+        """The most articulated steps any tree's next dt takes (`tree_subcycles`)."""
+        cycles = self.tree_subcycles(dt)
+        return int(cycles.max()) if len(cycles) else 1
 
     def step(
         self,
@@ -912,48 +919,37 @@ class BranchDynamics:
         if self.model == "articulated":
             # the trees are the parallel blocks: a single tree has nothing to share
             trees_work = f.segment_count if f.tree_count > 1 else 0
-            cycles = self.subcycles(dt)
-            h = float(dt) / cycles
-            total = np.zeros_like(force) if cycles > 1 else None
-            cycle_force = force
-            for _ in range(cycles):
-                out = applied if total is None else np.empty_like(force)
-                with threads_for("articulated", trees_work):
-                    articulated_step(
-                        f.tree_first,
-                        f.parent,
-                        f.rest_offset,
-                        f.rest_rotation,
-                        f.mass,
-                        f.com_local,
-                        f.inertia_local,
-                        f.stiffness,
-                        f.damping,
-                        self.joint_rotation,
-                        self.joint_velocity,
-                        self.joint_accel,
-                        cycle_force,
-                        force_point,
-                        drag_jacobian,
-                        out,
-                        self._torque,
-                        f.gravity,
-                        f.preload,
-                        f.rotational_arm2,
-                        RESOLVED_STEP if f.structural_damping else 0.0,
-                        h,
-                        self.base,
-                        self.rotation,
-                        self.base_load,
-                        *self._scratch,
-                    )
-                if total is not None:
-                    # the drag's linear model carries over: the next cycle starts from the
-                    # force this one ended with, F0 - C (v' - v0)
-                    total += out
-                    cycle_force = out
-            if total is not None:
-                applied = total / cycles
+            cycles = self.tree_subcycles(dt)
+            with threads_for("articulated", trees_work):
+                articulated_step(
+                    f.tree_first,
+                    cycles,
+                    f.parent,
+                    f.rest_offset,
+                    f.rest_rotation,
+                    f.mass,
+                    f.com_local,
+                    f.inertia_local,
+                    f.stiffness,
+                    f.damping,
+                    self.joint_rotation,
+                    self.joint_velocity,
+                    self.joint_accel,
+                    force,
+                    force_point,
+                    drag_jacobian,
+                    applied,
+                    self._torque,
+                    f.gravity,
+                    f.preload,
+                    f.rotational_arm2,
+                    RESOLVED_STEP if f.structural_damping else 0.0,
+                    float(dt),
+                    self.base,
+                    self.rotation,
+                    self.base_load,
+                    *self._scratch,
+                )
         else:
             self._independent_base_load(force, force_point)
             with threads_for("independent", f.segment_count):
