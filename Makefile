@@ -12,12 +12,19 @@ VALIDATOR := tools/node_modules/gltf-validator/package.json
 
 install: $(STAMP) $(VALIDATOR)
 
-# --no-compile: Python compiles the modules it imports when it first imports them,
-# instead of pip compiling every installed module (36 s of a fresh set-up's 104 s)
+# The installed modules' bytecode is compiled once here, on every core (compileall -j 0:
+# 26 s on 2 cores against pip's 39 s on one): where PYTHONDONTWRITEBYTECODE is set (as
+# on this machine kind) Python never caches it, and each process that imported treewind
+# compiled numpy's, scipy's and numba's source again (9.2 s against 3.4 s). compileall
+# fails on the few files of old syntax some packages ship as test data, so its status is
+# not the set-up's.
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet --no-compile -e '.[test]'
+	-$(BIN)/python -m compileall -q -j 0 \
+	    "$$($(BIN)/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')" \
+	    > /dev/null 2>&1
 	touch $(STAMP)
 
 # The Khronos glTF validator (npm), used by the tests; they skip it without Node.
@@ -48,10 +55,12 @@ demo: install
 # a test file's tests stay in one process, the files handed out in the order of
 # tests/conftest.py's FILE_ORDER); the 15 slowest tests are listed at the end.
 # The reference-scale tests (marker `reference`: whole species trees for seconds of
-# simulated time) run in `make validate`.
+# simulated time) run in `make validate`. Its processes (the two workers, the sweeps'
+# Dask workers, the commands run as subprocesses) share treewind's and the tests'
+# bytecode instead of compiling it each.
 test: install
-	$(BIN)/python -m pytest -n auto --dist loadfile --no-loadscope-reorder --durations=15 \
-	    -m "not reference"
+	PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest -n auto --dist loadfile \
+	    --no-loadscope-reorder --durations=15 -m "not reference"
 
 lint: install
 	$(BIN)/ruff check treewind tests benchmarks

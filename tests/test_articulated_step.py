@@ -225,10 +225,11 @@ def willow():
 
 def test_a_willow_of_eight_limbs_stands_still_under_its_weight():
     """The weeping willow with 8 of its 25 limbs (20,481 segments; the whole tree's test
-    below is `make validate`'s), 4 s at rest with its weight at 1/96 s steps: every
+    below is `make validate`'s), 3 s at rest with its weight at 1/96 s steps: every
     joint within 1e-6 rad of the drawn pose. The guard stiffens some of its joints;
-    with a guard that stiffens none, its upright shoots buckle from round-off: 5e-4 rad
-    at 3 s, 1.5 rad at 4 s (measured; with 4 limbs nothing buckles either way, so 8)."""
+    with a guard that stiffens none, its upright shoots buckle from round-off: 5e-6 rad
+    at 2.5 s, 5e-4 rad at 3 s, 1.5 rad at 4 s (measured; with 4 limbs nothing buckles
+    either way, so 8)."""
     spec = TreeSpec(kind="weberpenn", species="weeping_willow", leaves=default_leaves(),
                     material=default_wood(), species_wood=True, refine_trunk=True,
                     params={"1Branches": 8})  # fmt: skip
@@ -238,7 +239,7 @@ def test_a_willow_of_eight_limbs_stands_still_under_its_weight():
     forest = build_forest(stand_of(tree), params)
     dyn = BranchDynamics(forest, "articulated")
     m = forest.segment_count
-    for _ in range(384):
+    for _ in range(288):
         dyn.step(np.zeros((m, 3)), dyn.base.copy(), 1 / 96)
     angle = 2 * np.arccos(np.clip(np.abs(dyn.joint_rotation[:, 0]), 0, 1))
     assert angle.max() < 1e-6

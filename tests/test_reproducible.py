@@ -220,8 +220,9 @@ def test_a_run_is_the_same_bits_twice_on_one_and_two_threads_and_resumed(kind, t
     assert frames_on_disk(first) == list(range(1, FRAMES + 1))
     for other in (second, single):
         assert_same_run(first, other)
-    # a run stopped early writes the slices of its last frame too; they stay
-    assert_same_run(first, resumed, extra={f"exr/xz.{FRAMES // 2:04d}.exr"})
+    # a run stopped early writes its outputs on the config's schedule only (issue 35):
+    # stopped at frame 3 of slices every 2 frames, it wrote none of frame 3's
+    assert_same_run(first, resumed)
 
 
 def test_a_flip_run_killed_and_resumed_is_the_same_bits(tmp_path):
