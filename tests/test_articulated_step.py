@@ -214,6 +214,16 @@ DRAWN = dict(stiffness="drawn", damping="structural", damping_ratio=0.03, gravit
              anchorage="spring")  # fmt: skip
 
 
+def largest_angle_at_rest(forest, steps: int) -> float:
+    """rad: the largest joint angle from the drawn pose after `steps` articulated steps
+    of 1/96 s with the weight and no other load."""
+    dyn = BranchDynamics(forest, "articulated")
+    m = forest.segment_count
+    for _ in range(steps):
+        dyn.step(np.zeros((m, 3)), dyn.base.copy(), 1 / 96)
+    return float((2 * np.arccos(np.clip(np.abs(dyn.joint_rotation[:, 0]), 0, 1))).max())
+
+
 @pytest.fixture(scope="module")
 def willow():
     spec = TreeSpec(kind="weberpenn", species="weeping_willow", leaves=default_leaves(),
@@ -236,13 +246,7 @@ def test_a_willow_of_eight_limbs_stands_still_under_its_weight():
     params = default_branch_parameters(**DRAWN)
     tree = build_tree(spec, 0)
     assert tree_mechanics(tree, params).stiffened > 0
-    forest = build_forest(stand_of(tree), params)
-    dyn = BranchDynamics(forest, "articulated")
-    m = forest.segment_count
-    for _ in range(288):
-        dyn.step(np.zeros((m, 3)), dyn.base.copy(), 1 / 96)
-    angle = 2 * np.arccos(np.clip(np.abs(dyn.joint_rotation[:, 0]), 0, 1))
-    assert angle.max() < 1e-6
+    assert largest_angle_at_rest(build_forest(stand_of(tree), params), 288) < 1e-6
 
 
 @pytest.mark.reference  # 64,776 segments: 36-44 s each (make validate)
@@ -252,12 +256,7 @@ def test_the_weeping_willow_stands_still_under_its_weight(willow):
     (issue 32), a chain of its upright shoots passed the per-joint test and buckled
     from round-off after 3 s (3.5 m at a twig's tip)."""
     _, forest = willow
-    dyn = BranchDynamics(forest, "articulated")
-    m = forest.segment_count
-    for _ in range(384):
-        dyn.step(np.zeros((m, 3)), dyn.base.copy(), 1 / 96)
-    angle = 2 * np.arccos(np.clip(np.abs(dyn.joint_rotation[:, 0]), 0, 1))
-    assert angle.max() < 1e-6
+    assert largest_angle_at_rest(forest, 384) < 1e-6
 
 
 @pytest.mark.reference  # 64,776 segments: 36-44 s each (make validate)

@@ -708,20 +708,14 @@ def articulated_step(
     for j in prange(t):
         first, last, n = tree_first[j], tree_first[j + 1], cycles[j]
         h = dt / n
-        if n == 1:
-            _tree_cycle(
-                first, last, parent, rest_offset, rest_rotation, base, rotation, mass,
-                com_local, inertia_local, stiffness, damping, joint_rotation, joint_velocity,
-                joint_accel, force, force_point, drag_jacobian, applied, torque, gravity,
-                preload, rotational_arm2, critical_above, h, base_load[j], S, v, c, IA, pA,
-                U, Dinv, u, a, W, J, T,
-            )  # fmt: skip
-            continue
-        for i in range(first, last):
-            Fsum[i, 0], Fsum[i, 1], Fsum[i, 2] = 0.0, 0.0, 0.0
+        if n > 1:
+            for i in range(first, last):
+                Fsum[i, 0], Fsum[i, 1], Fsum[i, 2] = 0.0, 0.0, 0.0
         for cycle in range(n):
+            # one cycle: the force straight into applied; more: each cycle's in F0, F1 in
+            # turn, from the last one's
             source = force if cycle == 0 else (F0 if cycle % 2 == 1 else F1)
-            took = F0 if cycle % 2 == 0 else F1
+            took = applied if n == 1 else (F0 if cycle % 2 == 0 else F1)
             _tree_cycle(
                 first, last, parent, rest_offset, rest_rotation, base, rotation, mass,
                 com_local, inertia_local, stiffness, damping, joint_rotation, joint_velocity,
@@ -729,12 +723,14 @@ def articulated_step(
                 preload, rotational_arm2, critical_above, h, base_load[j], S, v, c, IA, pA,
                 U, Dinv, u, a, W, J, T,
             )  # fmt: skip
+            if n > 1:
+                for i in range(first, last):
+                    for d in range(3):
+                        Fsum[i, d] += took[i, d]
+        if n > 1:
             for i in range(first, last):
                 for d in range(3):
-                    Fsum[i, d] += took[i, d]
-        for i in range(first, last):
-            for d in range(3):
-                applied[i, d] = Fsum[i, d] / n
+                    applied[i, d] = Fsum[i, d] / n
 
 
 @njit(cache=True)
