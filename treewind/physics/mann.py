@@ -283,8 +283,8 @@ def mann_box(
         image = (n3 - np.arange(height + 1)) % n3
         mirrored = np.empty((3, n1, n2, height + 1), dtype=np.float32)
         for i, sign in enumerate((1.0, 1.0, -1.0)):
-            planes = velocity[i, :, :, : height + 1] + np.float32(sign) * velocity[i][:, :, image]
-            mirrored[i] = planes * np.float32(np.sqrt(0.5))
+            pairs = velocity[i, :, :, : height + 1] + np.float32(sign) * velocity[i][:, :, image]
+            mirrored[i] = pairs * np.float32(np.sqrt(0.5))  # each plane and its image
         mirrored[2, :, :, 0] = 0.0  # exactly: the planes are their own images there
         mirrored[2, :, :, height] = 0.0
         velocity = mirrored
