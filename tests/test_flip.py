@@ -251,6 +251,7 @@ def test_the_sorted_layouts_cell_means_of_tke_are_the_serial_kernels_bits():
     assert flip._cell_ordered
     for policy in ("serial", "parallel"):
         with forced(policy):
+            flip.forget_cell_tke()  # counted again, not the cells kept since the step
             np.testing.assert_array_equal(flip.cell_tke(), serial)
 
 

@@ -10,12 +10,16 @@
   transport on the grid handed back to the particles, which carry k and eps).
 - `canopy_tke_sources`: the wake production and the cascade shortcut of the branches'
   drag [Sanz 2003], implicit over the step, per particle from its cell's rates.
+- `limit_length_scale`: eps raised where the turbulence length outgrows its bound.
+- `close_particle_tke`: the last three in turn, in one pass over the particles.
 
 Cell fields (nx, ny, nz); particles' tke (n, 2) [k m^2/s^2, eps m^2/s^3].
 """
 
 import numpy as np
 from numba import njit, prange
+
+from treewind.kernels.turbulence import add_to_plane, plane_means
 
 
 @njit(cache=True, parallel=True)
@@ -77,11 +81,54 @@ def cell_diffusion(f, diffusivity, y_periodic, top_ratio, scale, out):
 
 
 @njit(cache=True, inline="always")
-def _cell_of(position, p, origin, h, nx, ny, nz):
-    i = min(max(int(np.floor((position[p, 0] - origin[0]) / h)), 0), nx - 1)
-    j = min(max(int(np.floor((position[p, 1] - origin[1]) / h)), 0), ny - 1)
-    k = min(max(int(np.floor((position[p, 2] - origin[2]) / h)), 0), nz - 1)
+def _floor_cell(position, p, origin, h):
+    """The unclamped cell index (i, j, k) of particle p (the floor of its cell units)."""
+    i = int(np.floor((position[p, 0] - origin[0]) / h))
+    j = int(np.floor((position[p, 1] - origin[1]) / h))
+    k = int(np.floor((position[p, 2] - origin[2]) / h))
     return i, j, k
+
+
+@njit(cache=True, inline="always")
+def _clamp_cell(i, j, k, nx, ny, nz):
+    """A cell index clamped into a grid of nx x ny x nz cells (the nearest cell)."""
+    return min(max(i, 0), nx - 1), min(max(j, 0), ny - 1), min(max(k, 0), nz - 1)
+
+
+@njit(cache=True, inline="always")
+def _cell_of(position, p, origin, h, nx, ny, nz):
+    i, j, k = _floor_cell(position, p, origin, h)
+    return _clamp_cell(i, j, k, nx, ny, nz)
+
+
+@njit(cache=True, inline="always")
+def _scale_one(tke, p, r_k, r_eps, k_floor, eps_floor):
+    """Particle p's k and eps times the ratios r_k, r_eps, kept above the floors."""
+    tke[p, 0] = max(tke[p, 0] * r_k, k_floor)
+    tke[p, 1] = max(tke[p, 1] * r_eps, eps_floor)
+
+
+@njit(cache=True, inline="always")
+def _canopy_one(tke, p, produced, rate, dt, c_eps4, c_eps5):
+    """`canopy_tke_sources` of particle p, its cell's W = produced and R = rate."""
+    if produced == 0.0 and rate == 0.0:
+        return
+    k0, e0 = tke[p, 0], tke[p, 1]
+    tke[p, 0] = (k0 + dt * produced) / (1.0 + dt * rate)
+    tke[p, 1] = (e0 + dt * c_eps4 * (e0 / k0) * produced) / (1.0 + dt * c_eps5 * rate)
+
+
+@njit(cache=True, inline="always")
+def _limit_one(tke, p, z, cell_bound, ground, z0, l_max, scale, kappa):
+    """`limit_length_scale` of particle p at height z (m), its cell's bound cell_bound
+    (m), scale = C_mu^(3/4)."""
+    bound = min(l_max, cell_bound)
+    if kappa > 0.0:
+        bound = min(bound, kappa * (max(z - ground, 0.0) + z0))
+    energy = tke[p, 0]
+    smallest = scale * energy * np.sqrt(energy) / bound
+    if tke[p, 1] < smallest:
+        tke[p, 1] = smallest
 
 
 @njit(cache=True, parallel=True)
@@ -92,8 +139,7 @@ def scale_particle_tke(position, tke, origin, h, ratio, k_floor, eps_floor):
     nx, ny, nz = ratio.shape[0], ratio.shape[1], ratio.shape[2]
     for p in prange(position.shape[0]):
         i, j, k = _cell_of(position, p, origin, h, nx, ny, nz)
-        tke[p, 0] = max(tke[p, 0] * ratio[i, j, k, 0], k_floor)
-        tke[p, 1] = max(tke[p, 1] * ratio[i, j, k, 1], eps_floor)
+        _scale_one(tke, p, ratio[i, j, k, 0], ratio[i, j, k, 1], k_floor, eps_floor)
 
 
 @njit(cache=True, parallel=True)
@@ -112,13 +158,7 @@ def canopy_tke_sources(position, tke, origin, h, wake, sink, dt, c_eps4, c_eps5)
     nx, ny, nz = wake.shape
     for p in prange(position.shape[0]):
         i, j, k = _cell_of(position, p, origin, h, nx, ny, nz)
-        produced = wake[i, j, k]
-        rate = sink[i, j, k]
-        if produced == 0.0 and rate == 0.0:
-            continue
-        k0, e0 = tke[p, 0], tke[p, 1]
-        tke[p, 0] = (k0 + dt * produced) / (1.0 + dt * rate)
-        tke[p, 1] = (e0 + dt * c_eps4 * (e0 / k0) * produced) / (1.0 + dt * c_eps5 * rate)
+        _canopy_one(tke, p, wake[i, j, k], sink[i, j, k], dt, c_eps4, c_eps5)
 
 
 @njit(cache=True, parallel=True)
@@ -131,10 +171,60 @@ def limit_length_scale(position, tke, origin, h, ground, z0, l_max, c_mu, kappa,
     nx, ny, nz = l_cells.shape
     for p in prange(position.shape[0]):
         i, j, k = _cell_of(position, p, origin, h, nx, ny, nz)
-        bound = min(l_max, l_cells[i, j, k])
-        if kappa > 0.0:
-            bound = min(bound, kappa * (max(position[p, 2] - ground, 0.0) + z0))
-        energy = tke[p, 0]
-        smallest = scale * energy * np.sqrt(energy) / bound
-        if tke[p, 1] < smallest:
-            tke[p, 1] = smallest
+        _limit_one(tke, p, position[p, 2], l_cells[i, j, k], ground, z0, l_max, scale, kappa)
+
+
+@njit(cache=True, inline="always")
+def _close_one(
+    position, tke, p, origin, h, ratio, k_floor, eps_floor, wake, sink, dt, c_eps4, c_eps5,
+    ground, z0, l_max, scale, kappa, l_cells,
+):  # fmt: skip
+    """`close_particle_tke` of particle p (scale = C_mu^(3/4))."""
+    fi, fj, fk = _floor_cell(position, p, origin, h)
+    i, j, k = _clamp_cell(fi, fj, fk, ratio.shape[0], ratio.shape[1], ratio.shape[2])
+    _scale_one(tke, p, ratio[i, j, k, 0], ratio[i, j, k, 1], k_floor, eps_floor)
+    i, j, k = _clamp_cell(fi, fj, fk, wake.shape[0], wake.shape[1], wake.shape[2])
+    _canopy_one(tke, p, wake[i, j, k], sink[i, j, k], dt, c_eps4, c_eps5)
+    i, j, k = _clamp_cell(fi, fj, fk, l_cells.shape[0], l_cells.shape[1], l_cells.shape[2])
+    _limit_one(tke, p, position[p, 2], l_cells[i, j, k], ground, z0, l_max, scale, kappa)
+
+
+@njit(cache=True, parallel=True)
+def close_particle_tke(
+    position, tke, origin, h, ratio, k_floor, eps_floor, wake, sink, dt, c_eps4, c_eps5,
+    ground, z0, l_max, c_mu, kappa, l_cells,
+):  # fmt: skip
+    """`scale_particle_tke`, `canopy_tke_sources` and `limit_length_scale` in turn on
+    each particle, in one pass (issue 34: the same bits as the three kernels one after
+    the other, a third of the passes over the particles). Each cell field is indexed by
+    its own shape, clamped: wake, sink and l_cells may be (1, 1, 1) (no canopy this
+    step: zeros, zeros and inf)."""
+    scale = c_mu**0.75
+    for p in prange(position.shape[0]):
+        _close_one(
+            position, tke, p, origin, h, ratio, k_floor, eps_floor, wake, sink, dt, c_eps4,
+            c_eps5, ground, z0, l_max, scale, kappa, l_cells,
+        )  # fmt: skip
+
+
+@njit(cache=True, parallel=True)
+def close_particle_tke_slabs(
+    position, tke, slab_start, origin, h, ratio, k_floor, eps_floor, wake, sink, dt, c_eps4,
+    c_eps5, ground, z0, l_max, c_mu, kappa, l_cells, out,
+):  # fmt: skip
+    """`close_particle_tke` of particles in the sorted layout, in parallel over the x
+    slabs, and the cells' mean k and eps after it in the same pass, out (nx, ny, nz, 2)
+    (`kernels.turbulence.cell_mean_tke_sorted`'s bits at any thread count)."""
+    scale = c_mu**0.75
+    nx, ny, nz = out.shape[0], out.shape[1], out.shape[2]
+    for i in prange(nx):
+        count = np.zeros((ny, nz))
+        plane = out[i]
+        plane[:] = 0.0
+        for p in range(slab_start[i], slab_start[i + 1]):
+            _close_one(
+                position, tke, p, origin, h, ratio, k_floor, eps_floor, wake, sink, dt,
+                c_eps4, c_eps5, ground, z0, l_max, scale, kappa, l_cells,
+            )  # fmt: skip
+            add_to_plane(plane, count, position, tke, p, origin, h, ny, nz)
+        plane_means(plane, count, k_floor, eps_floor)

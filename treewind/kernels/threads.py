@@ -58,6 +58,8 @@ PARALLEL_MIN_SECONDS = 2e-3
 #: the addition theorems) and cell_mean_tke (the sorted layout's slab kernel) on a day
 #: sample_velocity took 242 ns (scaled by 55/242). tree_spin (issue 35: a rotation and a sum
 #: per segment) is estimated at an eighth of sample_velocity's trilinear sample.
+#: close_particle_tke (issue 34) fuses scale_particle_tke, canopy_sources and
+#: length_limit: the sum of theirs.
 SERIAL_SECONDS_PER_ITEM = {
     "divergence": 0.6e-9,
     "pcg": 3.4e-9,
@@ -86,6 +88,7 @@ SERIAL_SECONDS_PER_ITEM = {
     "scale_particle_tke": 3.7e-9,
     "canopy_sources": 5.6e-9,
     "length_limit": 4.7e-9,
+    "close_particle_tke": 14e-9,
 }
 
 POLICIES = ("auto", "serial", "parallel")

@@ -58,7 +58,13 @@ def k_eps_step(k, eps, q, dt, c_mu, c1, c2, production_threshold):
         k1 = k * (tau1 / tau) ** (-1.0 / a)
         return k1, k1 / tau1
     b = (c1 - 1.0) * c_mu * 2.0 * q
-    big = np.sqrt(a / b)
+    return _riccati_step(k, tau, q, dt, a, b, np.sqrt(a / b), c_mu, c1)
+
+
+@njit(cache=True)
+def _riccati_step(k, tau, q, dt, a, b, big, c_mu, c1):
+    """`k_eps_step` with production: (k, eps) after dt from k and tau = k / eps, with
+    a = C_eps2 - 1, b = (C_eps1 - 1) C_mu 2 q and the fixed point big = A = sqrt(a / b)."""
     c = np.sqrt(a * b)
     ratio = tau / big
     if abs(ratio - 1.0) < 1e-12:
@@ -135,7 +141,8 @@ def k_eps_step_bounded(k, eps, q, strain_sq, dt, c_mu, c1, c2, production_thresh
     S_ij S_ij, 1/s^2; the production's q = Q, the off-diagonal sum). Exact for frozen
     strains: the unbounded Riccati step while tau < T_b, up to the time t* at which tau
     reaches T_b (tau = A tanh(c t + phi): c t* = artanh(T_b / A) - artanh(tau0 / A),
-    when the Riccati's fixed point A lies above T_b), then `_bounded_k_eps_step`."""
+    when the Riccati's fixed point A lies above T_b), then `_bounded_k_eps_step`. t* is
+    computed only where the unbounded step's tau1 passes T_b (t* < dt)."""
     t_bound = durbin_time_scale(strain_sq, c_mu)
     tau = k / eps
     if tau >= t_bound:
@@ -146,12 +153,18 @@ def k_eps_step_bounded(k, eps, q, strain_sq, dt, c_mu, c1, c2, production_thresh
     a = c2 - 1.0
     b = (c1 - 1.0) * c_mu * 2.0 * q
     big = np.sqrt(a / b)
+    k1, eps1 = _riccati_step(k, tau, q, dt, a, b, big, c_mu, c1)
     if big <= t_bound:  # the Riccati settles below the bound: it never acts
-        return k_eps_step(k, eps, q, dt, c_mu, c1, c2, production_threshold)
+        return k1, eps1
+    # tau < T_b < A rises monotonically towards A: it stays below the bound over the
+    # step exactly when the unbounded step's tau1 does (85% of the demo's particles:
+    # no artanh for them, issue 34)
+    if k1 / eps1 <= t_bound:
+        return k1, eps1
     crossing = (np.arctanh(t_bound / big) - np.arctanh(tau / big)) / np.sqrt(a * b)
-    if crossing >= dt:
-        return k_eps_step(k, eps, q, dt, c_mu, c1, c2, production_threshold)
-    k1, eps1 = k_eps_step(k, eps, q, crossing, c_mu, c1, c2, production_threshold)
+    if crossing >= dt:  # the two tests disagree only within rounding
+        return k1, eps1
+    k1, eps1 = _riccati_step(k, tau, q, crossing, a, b, big, c_mu, c1)
     return _bounded_k_eps_step(k1, eps1, q, t_bound, dt - crossing, c_mu, c1, c2)
 
 
@@ -255,6 +268,26 @@ def _cell_stencil(gx, gy, gz, nx, ny, nz, y_periodic):
     return i, j, j1, k, fx, fy, fz
 
 
+@njit(cache=True, inline="always")
+def _particle_cell_stencil(position, p, origin, h, nx, ny, nz, y_periodic):
+    """`_cell_stencil` of particle p of position (n, 3) m."""
+    gx = (position[p, 0] - origin[0]) / h
+    gy = (position[p, 1] - origin[1]) / h
+    gz = (position[p, 2] - origin[2]) / h
+    return _cell_stencil(gx, gy, gz, nx, ny, nz, y_periodic)
+
+
+@njit(cache=True, inline="always")
+def _trilinear_cells(field, i, j, j1, k, fx, fy, fz):
+    """A cell-centred field (nx, ny, nz) at the stencil of `_cell_stencil`: x first,
+    then y, then z (`sample_face`'s order of the products)."""
+    c00 = field[i, j, k] * (1 - fx) + field[i + 1, j, k] * fx
+    c10 = field[i, j1, k] * (1 - fx) + field[i + 1, j1, k] * fx
+    c01 = field[i, j, k + 1] * (1 - fx) + field[i + 1, j, k + 1] * fx
+    c11 = field[i, j1, k + 1] * (1 - fx) + field[i + 1, j1, k + 1] * fx
+    return (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz
+
+
 @njit(cache=True, parallel=True)
 def sample_cells(field, position, origin, h, y_periodic, out):
     """Trilinear sample of a cell-centred field (nx, ny, nz) at each particle, (n,);
@@ -262,15 +295,35 @@ def sample_cells(field, position, origin, h, y_periodic, out):
     arithmetic, its stencil specialised to the cell centres)."""
     nx, ny, nz = field.shape
     for p in prange(position.shape[0]):
-        gx = (position[p, 0] - origin[0]) / h
-        gy = (position[p, 1] - origin[1]) / h
-        gz = (position[p, 2] - origin[2]) / h
-        i, j, j1, k, fx, fy, fz = _cell_stencil(gx, gy, gz, nx, ny, nz, y_periodic)
-        c00 = field[i, j, k] * (1 - fx) + field[i + 1, j, k] * fx
-        c10 = field[i, j1, k] * (1 - fx) + field[i + 1, j1, k] * fx
-        c01 = field[i, j, k + 1] * (1 - fx) + field[i + 1, j, k + 1] * fx
-        c11 = field[i, j1, k + 1] * (1 - fx) + field[i + 1, j1, k + 1] * fx
-        out[p] = (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz
+        i, j, j1, k, fx, fy, fz = _particle_cell_stencil(
+            position, p, origin, h, nx, ny, nz, y_periodic
+        )
+        out[p] = _trilinear_cells(field, i, j, j1, k, fx, fy, fz)
+
+
+@njit(cache=True, parallel=True)
+def advance_k_eps_bounded_sampled(
+    tke, q_cells, strain_sq_cells, position, origin, h, y_periodic, dt, c_mu, c1, c2,
+    k_floor, eps_floor, production_threshold,
+):  # fmt: skip
+    """`advance_k_eps_bounded` with each particle's q and strain_sq sampled from the
+    cell-centred fields q_cells, strain_sq_cells (nx, ny, nz) 1/s^2 in the same pass
+    (`sample_cells` of both, the stencil found once): the same bits as the three
+    kernels in turn, without the two (n,) arrays between them (issue 34)."""
+    nx, ny, nz = q_cells.shape
+    for p in prange(tke.shape[0]):
+        i, j, j1, k, fx, fy, fz = _particle_cell_stencil(
+            position, p, origin, h, nx, ny, nz, y_periodic
+        )
+        q = _trilinear_cells(q_cells, i, j, j1, k, fx, fy, fz)
+        strain_sq = _trilinear_cells(strain_sq_cells, i, j, j1, k, fx, fy, fz)
+        k0 = max(tke[p, 0], k_floor)
+        eps0 = max(tke[p, 1], eps_floor)
+        k1, eps1 = k_eps_step_bounded(
+            k0, eps0, q, strain_sq, dt, c_mu, c1, c2, production_threshold
+        )
+        tke[p, 0] = max(k1, k_floor)
+        tke[p, 1] = max(eps1, eps_floor)
 
 
 @njit(cache=True, parallel=True)
@@ -496,6 +549,31 @@ def cell_mean_tke(position, tke, origin, h, k_floor, eps_floor, out):
                     out[i, j, k, 1] = eps_floor
 
 
+@njit(cache=True, inline="always")
+def add_to_plane(plane, count, position, tke, p, origin, h, ny, nz):
+    """Particle p's k and eps into its cell (j, k) of one x slab's plane (ny, nz, 2),
+    count (ny, nz) its particles."""
+    j = min(max(int(np.floor((position[p, 1] - origin[1]) / h)), 0), ny - 1)
+    k = min(max(int(np.floor((position[p, 2] - origin[2]) / h)), 0), nz - 1)
+    plane[j, k, 0] += tke[p, 0]
+    plane[j, k, 1] += tke[p, 1]
+    count[j, k] += 1.0
+
+
+@njit(cache=True, inline="always")
+def plane_means(plane, count, k_floor, eps_floor):
+    """A slab's sums (ny, nz, 2) into means, in place; the floors where it is empty."""
+    for j in range(plane.shape[0]):
+        for k in range(plane.shape[1]):
+            c = count[j, k]
+            if c > 0.0:
+                plane[j, k, 0] /= c
+                plane[j, k, 1] /= c
+            else:
+                plane[j, k, 0] = k_floor
+                plane[j, k, 1] = eps_floor
+
+
 @njit(cache=True, parallel=True)
 def cell_mean_tke_sorted(position, tke, slab_start, origin, h, k_floor, eps_floor, out):
     """`cell_mean_tke` of particles in the sorted layout, in parallel over the x slabs:
@@ -509,17 +587,36 @@ def cell_mean_tke_sorted(position, tke, slab_start, origin, h, k_floor, eps_floo
         plane = out[i]
         plane[:] = 0.0
         for p in range(slab_start[i], slab_start[i + 1]):
-            j = min(max(int(np.floor((position[p, 1] - origin[1]) / h)), 0), ny - 1)
-            k = min(max(int(np.floor((position[p, 2] - origin[2]) / h)), 0), nz - 1)
-            plane[j, k, 0] += tke[p, 0]
-            plane[j, k, 1] += tke[p, 1]
-            count[j, k] += 1.0
-        for j in range(ny):
-            for k in range(nz):
-                c = count[j, k]
-                if c > 0.0:
-                    plane[j, k, 0] /= c
-                    plane[j, k, 1] /= c
-                else:
-                    plane[j, k, 0] = k_floor
-                    plane[j, k, 1] = eps_floor
+            add_to_plane(plane, count, position, tke, p, origin, h, ny, nz)
+        plane_means(plane, count, k_floor, eps_floor)
+
+
+@njit(cache=True, parallel=True)
+def advance_k_eps_bounded_slabs(
+    tke, q_cells, strain_sq_cells, position, slab_start, origin, h, y_periodic, dt, c_mu,
+    c1, c2, k_floor, eps_floor, production_threshold, out,
+):  # fmt: skip
+    """`advance_k_eps_bounded_sampled` of particles in the sorted layout, in parallel
+    over the x slabs (`cell_mean_tke_sorted`'s), and the cells' mean k and eps after
+    the step in the same pass, out (nx, ny, nz, 2): the bits of the two kernels in
+    turn, at any thread count (issue 34: one pass over the particles fewer)."""
+    nx, ny, nz = out.shape[0], out.shape[1], out.shape[2]
+    for i in prange(nx):
+        count = np.zeros((ny, nz))
+        plane = out[i]
+        plane[:] = 0.0
+        for p in range(slab_start[i], slab_start[i + 1]):
+            ci, cj, cj1, ck, fx, fy, fz = _particle_cell_stencil(
+                position, p, origin, h, nx, ny, nz, y_periodic
+            )
+            q = _trilinear_cells(q_cells, ci, cj, cj1, ck, fx, fy, fz)
+            strain_sq = _trilinear_cells(strain_sq_cells, ci, cj, cj1, ck, fx, fy, fz)
+            k0 = max(tke[p, 0], k_floor)
+            eps0 = max(tke[p, 1], eps_floor)
+            k1, eps1 = k_eps_step_bounded(
+                k0, eps0, q, strain_sq, dt, c_mu, c1, c2, production_threshold
+            )
+            tke[p, 0] = max(k1, k_floor)
+            tke[p, 1] = max(eps1, eps_floor)
+            add_to_plane(plane, count, position, tke, p, origin, h, ny, nz)
+        plane_means(plane, count, k_floor, eps_floor)

@@ -65,11 +65,10 @@ import numpy as np
 
 from treewind.kernels import libm
 from treewind.kernels.closure import (
-    canopy_tke_sources,
     cell_diffusion,
+    close_particle_tke,
+    close_particle_tke_slabs,
     eddy_viscosity,
-    limit_length_scale,
-    scale_particle_tke,
 )
 from treewind.kernels.threads import threads_for
 from treewind.kernels.turbulence import cell_strain, normal_strain_squared
@@ -184,13 +183,17 @@ def diffuse_cells(field, diffusivity, dt: float, h: float, y_periodic: bool,
         field += change
 
 
-def full_strain_sq(u, v, w, h: float, y_periodic: bool, z0: float) -> np.ndarray:
+def full_strain_sq(
+    u, v, w, h: float, y_periodic: bool, z0: float, shear: np.ndarray | None = None
+) -> np.ndarray:
     """(nx, ny, nz) 1/s^2: S_ij S_ij at the cell centres, normal strains and shear
     (`kernels.turbulence.cell_strain` at r = 1, with its log-wall z0, and
-    `normal_strain_squared`): Durbin's |S|^2."""
-    shear = np.empty((u.shape[0] - 1,) + u.shape[1:])
-    with threads_for("cell_strain", shear.size):
-        cell_strain(u, v, w, 1, y_periodic, h, z0, shear)
+    `normal_strain_squared`): Durbin's |S|^2. shear: that cell_strain of this grid
+    already computed (the budget's own strain at r = 1), or None."""
+    if shear is None:
+        shear = np.empty((u.shape[0] - 1,) + u.shape[1:])
+        with threads_for("cell_strain", shear.size):
+            cell_strain(u, v, w, 1, y_periodic, h, z0, shear)
     out = np.empty_like(shear)
     with threads_for("cell_strain", shear.size):
         normal_strain_squared(u, v, w, h, shear, out)
@@ -324,12 +327,48 @@ class SubgridClosure:
             for _ in range(n):
                 grid += scale * face_laplacian(grid, between, c, flip.y_periodic)
 
-    # --- 4, 5. k and eps ------------------------------------------------------------------
-    def transport_tke(self, flip, nu: np.ndarray, dt: float, log_layer: bool) -> None:
-        """Step 4: diffusion of the cells' k and eps over dt, the ratio handed to the
-        particles. log_layer: the sky's ghost eps follows eps ~ 1/z (Richards & Hoxey's
-        equilibrium flux); otherwise no flux."""
+    # --- 4, 5, 6. k and eps -------------------------------------------------------------
+    def close_tke(self, flip, nu: np.ndarray, dt: float, log_layer: bool, canopy) -> None:
+        """Steps 4-6 on the particles' k and eps over dt: the cells' ratio of the
+        transport (`transport_ratio`), the canopy's sources (canopy: the last exchange's
+        (points, force, speed) for `canopy_rates`, or None) and the length limit, applied
+        in one pass over the particles (`kernels.closure.close_particle_tke`: the same
+        bits as the three passes in turn, issue 34); in the sorted layout the pass also
+        gives the cells' means the segments' samples and the next step's viscosity read
+        (`FlipWind.keep_cell_tke`)."""
         p, q = flip.params.tke, self.params
+        ratio = self.transport_ratio(flip, nu, dt, log_layer)
+        flip.forget_cell_tke()  # the particles' tke changes below
+        if canopy is None:
+            wake = sink = np.zeros((1, 1, 1))
+            canopy_length = np.full((1, 1, 1), np.inf)
+        else:
+            wake, sink, canopy_length = self.canopy_rates(flip, *canopy)
+        profile = flip.mean_wind.profile
+        wall = self.surface_layer and profile.kind == "log"
+        kappa = VON_KARMAN if wall else 0.0
+        z0 = profile.roughness_length if wall else 0.0
+        constants = (p.k_floor, p.eps_floor, wake, sink, dt, q.c_eps4, q.c_eps5,
+                     float(flip.origin[2]), z0, q.max_length_scale, p.c_mu, kappa,
+                     canopy_length)  # fmt: skip
+        if flip.cell_ordered:  # the cells' means after it come with it
+            means = np.empty(flip.shape + (2,))
+            with threads_for("close_particle_tke", flip.particle_count):
+                close_particle_tke_slabs(
+                    flip.position, flip.tke, flip.slab_start, flip.origin, flip.h, ratio,
+                    *constants, means,
+                )  # fmt: skip
+            flip.keep_cell_tke(means)
+            return
+        with threads_for("close_particle_tke", flip.particle_count):
+            close_particle_tke(flip.position, flip.tke, flip.origin, flip.h, ratio, *constants)
+
+    def transport_ratio(self, flip, nu: np.ndarray, dt: float, log_layer: bool) -> np.ndarray:
+        """Step 4: diffusion of the cells' k and eps over dt; returns the ratio (nx, ny,
+        nz, 2) of the cells' new values to their old, which each particle's k and eps
+        take (positive, and the cell mean is the grid's). log_layer: the sky's ghost eps
+        follows eps ~ 1/z (Richards & Hoxey's equilibrium flux); otherwise no flux."""
+        q = self.params
         cells = flip.cell_tke()
         before = cells.copy()
         z_top = float(flip._cell_z[-1] - flip.origin[2])
@@ -338,31 +377,21 @@ class SubgridClosure:
             field = np.ascontiguousarray(cells[..., index])
             diffuse_cells(field, nu / sigma, dt, flip.h, flip.y_periodic, top)
             cells[..., index] = field
-        ratio = cells / before
-        with threads_for("scale_particle_tke", flip.particle_count):
-            scale_particle_tke(
-                flip.position, flip.tke, flip.origin, flip.h, ratio, p.k_floor, p.eps_floor
-            )
+        return cells / before
 
-    def canopy_sources(self, flip, at: np.ndarray, force: np.ndarray, speed: np.ndarray,
-                       dt: float) -> np.ndarray:  # fmt: skip
-        """Step 5: the drag points at `at` (P, 3) m of the last exchange, with the drag
-        |F| (P,) N the branches took there over the step and the air's speed |u| (P,)
-        m/s, binned to their cells per unit mass of air: the wake production
-        W = beta_p sum |F| |u| / (rho V) and the shortcut R = beta_d sum |F| / |u| /
-        (rho V) applied to the particles there. Returns the canopy's mixing length per
-        cell for step 6 (`canopy_mixing_length`)."""
+    def canopy_rates(self, flip, at: np.ndarray, force: np.ndarray, speed: np.ndarray):
+        """Step 5's rates: the drag points at `at` (P, 3) m of the last exchange, with
+        the drag |F| (P,) N the branches took there over the step and the air's speed
+        |u| (P,) m/s, binned to their cells per unit mass of air: the wake production
+        W = beta_p sum |F| |u| / (rho V) (m^2/s^3) and the shortcut R = beta_d sum |F| /
+        |u| / (rho V) (1/s), and the canopy's mixing length per cell for step 6 (m,
+        `canopy_mixing_length`); each (nx, ny, nz)."""
         q = self.params
         with np.errstate(divide="ignore", invalid="ignore"):
             per_speed = np.where(speed > 0.0, force / speed, 0.0)
             per_speed2 = np.where(speed > 0.0, force / speed**2, 0.0)
         wake, rate, density = self.cell_sums(flip, at, (force * speed, per_speed, per_speed2))
-        with threads_for("canopy_sources", flip.particle_count):
-            canopy_tke_sources(
-                flip.position, flip.tke, flip.origin, flip.h, q.beta_p * wake,
-                q.beta_d * rate, dt, q.c_eps4, q.c_eps5,
-            )  # fmt: skip
-        return canopy_mixing_length(density)
+        return q.beta_p * wake, q.beta_d * rate, canopy_mixing_length(density)
 
     @staticmethod
     def cell_sums(flip, at: np.ndarray, values: tuple) -> list:
@@ -377,21 +406,3 @@ class SubgridClosure:
         return [
             np.bincount(cell, weights=v, minlength=size).reshape(flip.shape) / mass for v in values
         ]
-
-    # --- 6. the length-scale limiter --------------------------------------------------------
-    def limit_length(self, flip, canopy_length: np.ndarray | None) -> None:
-        """Step 6 on every particle: eps >= C_mu^(3/4) k^(3/2) / l_max, l_max the
-        smallest of the wall's kappa (z + z0), max_length_scale and, in the cells the
-        branches' drag reaches, the canopy's mixing length canopy_length (nx, ny, nz) m
-        (`canopy_mixing_length`; None: no drag this step)."""
-        p, profile = flip.params.tke, flip.mean_wind.profile
-        wall = self.surface_layer and profile.kind == "log"
-        kappa = VON_KARMAN if wall else 0.0
-        z0 = profile.roughness_length if wall else 0.0
-        if canopy_length is None:
-            canopy_length = np.full((1, 1, 1), np.inf)
-        with threads_for("length_limit", flip.particle_count):
-            limit_length_scale(
-                flip.position, flip.tke, flip.origin, flip.h, float(flip.origin[2]), z0,
-                self.params.max_length_scale, p.c_mu, kappa, canopy_length,
-            )  # fmt: skip

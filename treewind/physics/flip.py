@@ -179,6 +179,11 @@ class FlipWind(Wind):
         self.v = np.zeros((nx, ny + 1, nz))
         self.w = np.zeros((nx, ny, nz + 1))
         self._cell_ordered = False  # the sorted layout's rows are in cell order (after a sort)
+        # `cell_tke` kept from the end of a step until the particles next change (the
+        # segments' samples, the next step's viscosity and the slices read the same
+        # particles); None: not computed since
+        self._cell_tke_kept = None
+        self._keep_cell_tke = False  # only between steps: inside one, the tke changes
         self._hi = self.origin + np.array(self.shape) * h  # (3,) m, the box's far corner
         self._moved_cells = None  # (n,) int32: the sorted G2P's cells of the moved particles
         if self.sorted:
@@ -271,6 +276,7 @@ class FlipWind(Wind):
         """New particles (APIC ones start without a velocity gradient; tke (m, 2), or
         the floors when not given)."""
         self._cell_ordered = False
+        self.forget_cell_tke()
         fields = {"position": position, "velocity": velocity}
         if self.apic:
             fields["affine"] = np.zeros((len(position), 3, 3))
@@ -287,8 +293,10 @@ class FlipWind(Wind):
         p = self.params.tke
         if p is None:
             raise ValueError("this wind carries no tke (turbulence off)")
+        if self._cell_tke_kept is not None:
+            return self._cell_tke_kept.copy()
         out = np.empty(self.shape + (2,))
-        if self.sorted and self._cell_ordered:
+        if self.cell_ordered:
             with threads_for("cell_mean_tke", self.particle_count):
                 cell_mean_tke_sorted(
                     self.position, self.tke, self.slab_start, self.origin, self.h,
@@ -296,7 +304,26 @@ class FlipWind(Wind):
                 )  # fmt: skip
         else:
             cell_mean_tke(self.position, self.tke, self.origin, self.h, p.k_floor, p.eps_floor, out)
+        if self._keep_cell_tke:
+            self._cell_tke_kept = out.copy()
         return out
+
+    @property
+    def cell_ordered(self) -> bool:
+        """The rows are in cell order, slab_start set (the sorted layout, after a sort)."""
+        return self.sorted and self._cell_ordered
+
+    def keep_cell_tke(self, cells: np.ndarray) -> None:
+        """cells (nx, ny, nz, 2): `cell_tke` of the particles as they are now (computed
+        with a kernel that changed them): `cell_tke` returns it until they change."""
+        self._cell_tke_kept = cells
+
+    def forget_cell_tke(self) -> None:
+        """The particles (or their tke) are about to change: `cell_tke` computes again,
+        and keeps nothing until the next step ends. Everything that changes them calls
+        it (the step, `load_state`, the tke budget's and the closure's stages)."""
+        self._cell_tke_kept = None
+        self._keep_cell_tke = False
 
     def state(self) -> FlipState:
         """Everything a checkpoint needs to continue the wind bit for bit."""
@@ -321,6 +348,7 @@ class FlipWind(Wind):
             fields["affine"] = state.affine
         if self.params.tke is not None:
             fields["tke"] = state.tke
+        self.forget_cell_tke()
         self.particles.replace(**fields)
         if self.sorted:
             self._sort_by_cell()  # the saved order already is: the identity
@@ -693,6 +721,7 @@ class FlipWind(Wind):
         clock.lap("projection")
         # --- grid to particles (FLIP/PIC blend or APIC), then advection (RK2) ---
         self._cell_ordered = False  # until the reseeding sorts them again
+        self.forget_cell_tke()  # the particles move, and their tke changes below
         with threads_for("g2p", self.particle_count):
             self._grid_to_particles_and_advect(saved, dt)
         clock.lap("g2p+advection")
@@ -708,6 +737,8 @@ class FlipWind(Wind):
                 if self.closure is not None:
                     self._close_tke(nu, dt)
             clock.lap("tke")
+        # the particles rest until the next step: the first `cell_tke` is kept
+        self._keep_cell_tke = True
 
     def _close_tke(self, nu: np.ndarray, dt: float) -> None:
         """Steps 4-6 of `physics.closure` on the particles' k and eps."""
@@ -717,14 +748,11 @@ class FlipWind(Wind):
             and profile.kind == "log"
             and self.params.tke.inflow == "equilibrium"
         )
-        closure.transport_tke(self, nu, dt, log_layer)
-        canopy_length = None
+        canopy = None
         if self.canopy_points is not None:
-            canopy_length = closure.canopy_sources(
-                self, self.canopy_points, self._canopy_force, self._canopy_speed, dt
-            )
+            canopy = (self.canopy_points, self._canopy_force, self._canopy_speed)
             self.canopy_points = None
-        closure.limit_length(self, canopy_length)
+        closure.close_tke(self, nu, dt, log_layer, canopy)
 
     def _grid_to_particles_and_advect(self, saved: tuple, dt: float) -> None:
         """G2P (FLIP/PIC blend from the saved pre-projection grid, or APIC) and RK2

@@ -93,6 +93,7 @@ class DeardorffClosure(SubgridClosure):
 
     def advance_tke(self, flip, nu: np.ndarray, dt: float) -> None:
         """Steps 2 and 3 on the particles' e over dt; nu (nx, ny, nz) the step's K_m."""
+        flip.forget_cell_tke()  # the particles' tke changes below
         p = flip.params.tke
         z0 = self.wall_z0(flip)
         s2_cells = 2.0 * full_strain_sq(flip.u, flip.v, flip.w, flip.h, flip.y_periodic, z0)

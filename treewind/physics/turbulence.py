@@ -25,6 +25,8 @@ from treewind.kernels.turbulence import (
     advance_arboreal,
     advance_k_eps,
     advance_k_eps_bounded,
+    advance_k_eps_bounded_sampled,
+    advance_k_eps_bounded_slabs,
     cell_strain,
     particle_cells,
     sample_cells,
@@ -81,17 +83,28 @@ def inflow_tke(z: np.ndarray, profile, speed: float, params: TkeParameters) -> n
     return out
 
 
+def _strain_radius_cells(params: TkeParameters) -> int:
+    """The grid strain's difference radius, whole cells >= 1."""
+    return max(1, int(round(params.strain_radius)))
+
+
+def _cell_strain_field(flip, r: int) -> np.ndarray:
+    """(nx, ny, nz) 1/s^2: Q at the cell centres of a FlipWind's grid, differenced over
+    +- r cells (`kernels.turbulence.cell_strain`, with the closure's log wall)."""
+    cells = np.empty(flip.shape)
+    with threads_for("cell_strain", cells.size):
+        z0 = flip.closure.wall_z0(flip) if flip.closure is not None else 0.0
+        cell_strain(flip.u, flip.v, flip.w, r, flip.y_periodic, flip.h, z0, cells)
+    return cells
+
+
 def particle_strain(flip, params: TkeParameters) -> np.ndarray:
     """(n,) 1/s^2: Q = sum_{i != j} S_ij^2 at each particle of a FlipWind."""
     n = flip.particle_count
     q = np.empty(n)
     nx, ny, nz = flip.shape
     if params.strain == "grid":
-        cells = np.empty(flip.shape)
-        r = max(1, int(round(params.strain_radius)))
-        with threads_for("cell_strain", cells.size):
-            z0 = flip.closure.wall_z0(flip) if flip.closure is not None else 0.0
-            cell_strain(flip.u, flip.v, flip.w, r, flip.y_periodic, flip.h, z0, cells)
+        cells = _cell_strain_field(flip, _strain_radius_cells(params))
         with threads_for("sample_cells", n):
             sample_cells(cells, flip.position, flip.origin, flip.h, flip.y_periodic, q)
         return q
@@ -121,12 +134,42 @@ def advance_aeolian(flip, params: TkeParameters, dt: float) -> None:
     """Stage 4: every particle's (k, eps) over dt, in place in flip.tke (n, 2). With the
     closure (k-epsilon as the sub-grid model), the production's nu_t is bounded as the
     momentum's is, by Durbin's time scale of the full strain at the particle (issue 33:
-    before, the budget produced with the unbounded nu_t); without it, the thesis's."""
-    q = particle_strain(flip, params)
+    before, the budget produced with the unbounded nu_t); without it, the thesis's.
+
+    With the closure and the grid's strain, the particles' two strains are sampled in
+    the budget's own pass (`advance_k_eps_bounded_sampled`), and at r = 1 the budget's
+    Q cells are the full strain's shear; in the sorted layout the same pass gives the
+    cells' mean k and eps, which the closure's transport reads next (issue 34: two
+    passes over the particles and one cell_strain fewer, the same bits)."""
+    flip.forget_cell_tke()
     if flip.closure is not None:
-        cells = full_strain_sq(
-            flip.u, flip.v, flip.w, flip.h, flip.y_periodic, flip.closure.wall_z0(flip)
-        )
+        z0 = flip.closure.wall_z0(flip)
+        if params.strain == "grid":
+            r = _strain_radius_cells(params)
+            q_cells = _cell_strain_field(flip, r)
+            shear = q_cells if r == 1 else None
+            strain_cells = full_strain_sq(
+                flip.u, flip.v, flip.w, flip.h, flip.y_periodic, z0, shear
+            )
+            constants = (params.c_mu, params.c_eps1, params.c_eps2, params.k_floor,
+                         params.eps_floor, PRODUCTION_THRESHOLD)  # fmt: skip
+            if flip.cell_ordered:  # the step's cell means come with it
+                means = np.empty(flip.shape + (2,))
+                with threads_for("k_eps", flip.particle_count):
+                    advance_k_eps_bounded_slabs(
+                        flip.tke, q_cells, strain_cells, flip.position, flip.slab_start,
+                        flip.origin, flip.h, flip.y_periodic, dt, *constants, means,
+                    )  # fmt: skip
+                flip.keep_cell_tke(means)
+                return
+            with threads_for("k_eps", flip.particle_count):
+                advance_k_eps_bounded_sampled(
+                    flip.tke, q_cells, strain_cells, flip.position, flip.origin, flip.h,
+                    flip.y_periodic, dt, *constants,
+                )  # fmt: skip
+            return
+        q = particle_strain(flip, params)
+        cells = full_strain_sq(flip.u, flip.v, flip.w, flip.h, flip.y_periodic, z0)
         strain_sq = np.empty(len(q))
         with threads_for("sample_cells", len(q)):
             sample_cells(cells, flip.position, flip.origin, flip.h, flip.y_periodic, strain_sq)
@@ -136,6 +179,7 @@ def advance_aeolian(flip, params: TkeParameters, dt: float) -> None:
                 params.k_floor, params.eps_floor, PRODUCTION_THRESHOLD,
             )  # fmt: skip
         return
+    q = particle_strain(flip, params)
     with threads_for("k_eps", len(q)):
         advance_k_eps(
             flip.tke,
