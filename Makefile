@@ -66,7 +66,7 @@ lint: install
 	$(BIN)/ruff check treewind tests benchmarks
 
 bench: install
-	$(BIN)/python benchmarks/run.py
+	$(BIN)/python benchmarks/run.py $(ONLY)
 
 validate: install
 	$(BIN)/python -m pytest -n auto --dist loadfile -m reference

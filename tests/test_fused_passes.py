@@ -215,3 +215,65 @@ def test_the_kept_cell_tke_is_a_fresh_count_until_the_particles_change(closure):
     after_load = flip.cell_tke()
     np.testing.assert_array_equal(after_load, fresh_cell_tke(flip))
     assert not np.array_equal(after_load, kept)  # not the cells of the stepped particles
+
+
+def numpy_face_laplacian(q, between, c, y_periodic):
+    """The momentum diffusion's operator as whole-array numpy flux differences (what the
+    step ran before issue 34; kept here as the reference the kernel must match)."""
+    out = np.zeros_like(q)
+    for d in range(3):
+        periodic = y_periodic and d == 1
+        if periodic and c == 1:  # v with its duplicate face ny = face 0
+            inner = q[:, :-1]
+            flux = between[d] * (np.roll(inner, -1, axis=1) - inner)
+            out[:, :-1] += flux - np.roll(flux, 1, axis=1)
+        elif periodic:
+            flux = between[d] * (np.roll(q, -1, axis=1) - q)
+            out += flux - np.roll(flux, 1, axis=1)
+        else:
+            flux = between[d] * np.diff(q, axis=d)
+            lo = [slice(None)] * 3
+            hi = [slice(None)] * 3
+            lo[d], hi[d] = slice(None, -1), slice(1, None)
+            out[tuple(lo)] += flux
+            out[tuple(hi)] -= flux
+    if c == 0:
+        out[0] = 0.0
+    elif c == 1:
+        out[:, -1] = 0.0
+        if not y_periodic:
+            out[:, 0] = 0.0
+    else:
+        out[:, :, 0] = 0.0
+        out[:, :, -1] = 0.0
+    return out
+
+
+@pytest.mark.parametrize("policy", ["serial", "parallel"])
+@pytest.mark.parametrize("y_periodic", [True, False])
+@pytest.mark.parametrize("log_wall", [True, False])
+def test_the_momentum_diffusion_kernel_is_the_numpy_flux_differences(policy, y_periodic, log_wall):
+    """`kernels.closure.diffuse_faces` (three substeps in one kernel) = three substeps
+    of q += scale `numpy_face_laplacian`, bit for bit, for u, v and w on a random
+    viscosity, periodic and slip in y, with and without the log wall's factor."""
+    from treewind.kernels.closure import diffuse_faces
+    from treewind.physics.closure import pair_viscosity
+
+    rng = np.random.default_rng(2)
+    nx, ny, nz = 7, 5, 6
+    nu = rng.uniform(0.01, 0.3, (nx, ny, nz))
+    shapes = ((nx + 1, ny, nz), (nx, ny + 1, nz), (nx, ny, nz + 1))
+    scale = 0.15 / 0.3
+    for c, shape in enumerate(shapes):
+        q = rng.normal(size=shape)
+        between = [
+            np.ascontiguousarray(pair_viscosity(nu, c, d, y_periodic, log_wall)) for d in range(3)
+        ]
+        want = q.copy()
+        for _ in range(3):
+            want += scale * numpy_face_laplacian(want, between, c, y_periodic)
+        got = q.copy()
+        with forced(policy):
+            diffuse_faces(got, *between, c, y_periodic, scale, 3, np.empty_like(got))
+        np.testing.assert_array_equal(got, want)
+        assert not np.array_equal(got, q)

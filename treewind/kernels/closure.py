@@ -4,8 +4,9 @@
 - `eddy_viscosity`: nu_t = C_mu k^2 / eps at the cell centres, bounded by Durbin's
   (1996) realizability time scale.
 - `cell_diffusion`: one explicit step of d f / dt = div(D grad f) for a cell-centred
-  field (the cells' mean k or eps). (The faces' momentum diffusion is numpy,
-  `physics.closure.face_laplacian`: whole-array flux differences.)
+  field (the cells' mean k or eps).
+- `diffuse_faces`: the explicit substeps of the same on a face grid (the momentum's
+  diffusion; `face_laplacian_into` its operator).
 - `scale_particle_tke`: each particle's k and eps multiplied by its cell's ratio (the
   transport on the grid handed back to the particles, which carry k and eps).
 - `canopy_tke_sources`: the wake production and the cascade shortcut of the branches'
@@ -228,3 +229,85 @@ def close_particle_tke_slabs(
             )  # fmt: skip
             add_to_plane(plane, count, position, tke, p, origin, h, ny, nz)
         plane_means(plane, count, k_floor, eps_floor)
+
+
+@njit(cache=True, inline="always")
+def _face_flux_sum(q, b0, b1, b2, c, y_periodic, i, j, k):
+    """div(nu grad q) h^2 at face (i, j, k) of component c's face grid q: per axis d the
+    flux to the next face minus the flux from the previous, b_d the viscosity between
+    neighbours (`physics.closure.pair_viscosity`), added in `face_laplacian`'s order
+    (axis by axis; a periodic axis's two fluxes differenced first)."""
+    n0, n1, n2 = q.shape
+    acc = 0.0
+    # x
+    if i < n0 - 1:
+        acc += b0[i, j, k] * (q[i + 1, j, k] - q[i, j, k])
+    if i > 0:
+        acc -= b0[i - 1, j, k] * (q[i, j, k] - q[i - 1, j, k])
+    # y
+    if y_periodic:
+        n = n1 - 1 if c == 1 else n1  # v's face ny duplicates face 0
+        if j < n:
+            jp, jm = (j + 1) % n, (j - 1) % n
+            here = b1[i, j, k] * (q[i, jp, k] - q[i, j, k])
+            before = b1[i, jm, k] * (q[i, j, k] - q[i, jm, k])
+            acc += here - before
+    else:
+        if j < n1 - 1:
+            acc += b1[i, j, k] * (q[i, j + 1, k] - q[i, j, k])
+        if j > 0:
+            acc -= b1[i, j - 1, k] * (q[i, j, k] - q[i, j - 1, k])
+    # z
+    if k < n2 - 1:
+        acc += b2[i, j, k] * (q[i, j, k + 1] - q[i, j, k])
+    if k > 0:
+        acc -= b2[i, j, k - 1] * (q[i, j, k] - q[i, j, k - 1])
+    return acc
+
+
+@njit(cache=True, inline="always")
+def _fixed_face(c, y_periodic, i, j, k, n0, n1, n2):
+    """The faces the momentum diffusion leaves alone: the inflow's u, the periodic
+    duplicate of v (and slip walls' v), the ground's and sky's w."""
+    if c == 0:
+        return i == 0
+    if c == 1:
+        return j == n1 - 1 or (not y_periodic and j == 0)
+    return k == 0 or k == n2 - 1
+
+
+@njit(cache=True, parallel=True)
+def face_laplacian_into(q, b0, b1, b2, c, y_periodic, out):
+    """out (q.shape) = div(nu grad q) h^2 at the faces of component c's face grid q,
+    zero at the fixed faces (`_fixed_face`); b0, b1, b2 as in `diffuse_faces`."""
+    n0, n1, n2 = q.shape
+    for i in prange(n0):
+        for j in range(n1):
+            for k in range(n2):
+                if _fixed_face(c, y_periodic, i, j, k, n0, n1, n2):
+                    out[i, j, k] = 0.0
+                else:
+                    out[i, j, k] = _face_flux_sum(q, b0, b1, b2, c, y_periodic, i, j, k)
+
+
+@njit(cache=True, parallel=True)
+def diffuse_faces(q, b0, b1, b2, c, y_periodic, scale, substeps, lap):
+    """`substeps` explicit steps of d q / dt = div(nu grad q) on the faces of component
+    c (q its face grid, in place; scale = dt_sub / h^2): each q += scale
+    `face_laplacian_into` (issue 34: one kernel for the substeps, the same bits as the
+    whole-array numpy flux differences it replaced). b0, b1, b2: the viscosities
+    between neighbouring faces along x, y, z (m^2/s, `physics.closure.pair_viscosity`);
+    lap (q.shape) scratch."""
+    n0, n1, n2 = q.shape
+    for _ in range(substeps):
+        for i in prange(n0):
+            for j in range(n1):
+                for k in range(n2):
+                    if _fixed_face(c, y_periodic, i, j, k, n0, n1, n2):
+                        lap[i, j, k] = 0.0
+                    else:
+                        lap[i, j, k] = _face_flux_sum(q, b0, b1, b2, c, y_periodic, i, j, k)
+        for i in prange(n0):
+            for j in range(n1):
+                for k in range(n2):
+                    q[i, j, k] += scale * lap[i, j, k]

@@ -68,7 +68,9 @@ from treewind.kernels.closure import (
     cell_diffusion,
     close_particle_tke,
     close_particle_tke_slabs,
+    diffuse_faces,
     eddy_viscosity,
+    face_laplacian_into,
 )
 from treewind.kernels.threads import threads_for
 from treewind.kernels.turbulence import cell_strain, normal_strain_squared
@@ -221,33 +223,12 @@ def face_laplacian(q: np.ndarray, between: list, c: int, y_periodic: bool) -> np
     """div(nu grad q) h^2 at the faces of component c (q its face grid), from the
     viscosities between neighbours `between` (one per axis, `pair_viscosity`); zero at
     the fixed faces (inflow u, ground and sky w, slip walls' v, the periodic duplicate
-    of v). No flux leaves the box except across periodic y. (m^2/s) (m/s)."""
-    out = np.zeros_like(q)
-    for d in range(3):
-        periodic = y_periodic and d == 1
-        if periodic and c == 1:  # v with its duplicate face ny = face 0
-            inner = q[:, :-1]
-            flux = between[d] * (np.roll(inner, -1, axis=1) - inner)
-            out[:, :-1] += flux - np.roll(flux, 1, axis=1)
-        elif periodic:
-            flux = between[d] * (np.roll(q, -1, axis=1) - q)
-            out += flux - np.roll(flux, 1, axis=1)
-        else:
-            flux = between[d] * np.diff(q, axis=d)
-            lo = [slice(None)] * 3
-            hi = [slice(None)] * 3
-            lo[d], hi[d] = slice(None, -1), slice(1, None)
-            out[tuple(lo)] += flux
-            out[tuple(hi)] -= flux
-    if c == 0:
-        out[0] = 0.0
-    elif c == 1:
-        out[:, -1] = 0.0
-        if not y_periodic:
-            out[:, 0] = 0.0
-    else:
-        out[:, :, 0] = 0.0
-        out[:, :, -1] = 0.0
+    of v). No flux leaves the box except across periodic y. (m^2/s) (m/s).
+    (`kernels.closure.face_laplacian_into`.)"""
+    out = np.empty_like(q)
+    b0, b1, b2 = (np.ascontiguousarray(b, dtype=np.float64) for b in between)
+    with threads_for("closure_cells", q.size):
+        face_laplacian_into(q, b0, b1, b2, c, y_periodic, out)
     return out
 
 
@@ -321,11 +302,14 @@ class SubgridClosure:
         if float(nu.max()) <= 0.0:
             return
         scale = dt / n / flip.h**2
+        log_wall = self.wall_z0(flip) > 0.0
         for c, grid in enumerate((flip.u, flip.v, flip.w)):
-            log_wall = self.wall_z0(flip) > 0.0
-            between = [pair_viscosity(nu, c, d, flip.y_periodic, log_wall) for d in range(3)]
-            for _ in range(n):
-                grid += scale * face_laplacian(grid, between, c, flip.y_periodic)
+            between = [
+                np.ascontiguousarray(pair_viscosity(nu, c, d, flip.y_periodic, log_wall))
+                for d in range(3)
+            ]
+            with threads_for("closure_cells", grid.size):
+                diffuse_faces(grid, *between, c, flip.y_periodic, scale, n, np.empty_like(grid))
 
     # --- 4, 5, 6. k and eps -------------------------------------------------------------
     def close_tke(self, flip, nu: np.ndarray, dt: float, log_layer: bool, canopy) -> None:

@@ -1,0 +1,216 @@
+"""Issue 34's table: the coupled frame against the empty box, in one run.
+
+Each figure is a ratio of two timings taken minutes apart in the same run, so that a
+noisy machine (its speed moved 4x between days in earlier notes, and 1.3x within an
+hour) moves both sides together:
+
+- the wind step per particle-step, the demo's and the 18-tree stand's, over the empty
+  64 x 32 x 32 box's (uniform inflow, no tke: `bench_flip._box`) timed just before;
+- 2 threads over 1, the demo and the stand (each in its own process,
+  NUMBA_NUM_THREADS);
+- the stand's coupled frame over its wind step plus its branch step (what the frame
+  adds around the two: coupling, noise, drag, kinematics, output);
+- the demo's frames per second without output (the cache off; nothing else written);
+- the empty box's whole step over the plain-numba transfer loop's
+  (`reference_transfers.py`, P2G + G2P + RK2 without pressure, timed on the same
+  particles in the same process).
+
+Each run is timed after a one-frame warm-up in the same process (the compiled kernels
+loaded), from the run's own stage clock: the wind's stages (`bench_flip.WIND_STAGES`)
+and the frame loop's (branches, coupling, ...), per frame.
+"""
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+from tempfile import TemporaryDirectory
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+DEMO_CONFIG = ROOT / "configs" / "demo.yaml"
+STAND_CONFIG = ROOT / "configs" / "stand18.yaml"
+#: seconds of simulated time per run: 48 demo frames, 24 stand frames
+DEMO_SECONDS, STAND_SECONDS = 2.0, 1.0
+BOX = (64, 32, 32)
+REAL_TIME_FPS = 24.0
+
+
+def _config(path: Path, duration: float):
+    """A shipped config for `duration` s with no output written (the cache off)."""
+    import yaml
+
+    from treewind.config import parse_config
+
+    data = yaml.safe_load(path.read_text())
+    data["time"]["duration"] = duration
+    data["time"].pop("frames", None)
+    data["output"] = {"cache": {"enabled": False}}
+    return parse_config(yaml.safe_dump(data), source=str(path))
+
+
+def _frame(path: str, duration: float) -> dict:
+    """One coupled run, in this process: per-frame seconds of the frame and its stages."""
+    sys.path.insert(0, str(HERE))
+    from bench_flip import WIND_STAGES
+
+    from treewind.simulation import Simulation
+
+    config = _config(Path(path), duration)
+    with TemporaryDirectory() as tmp:
+        Simulation(config, Path(tmp) / "warm").run(frames=1)
+        sim = Simulation(config, Path(tmp) / "timed")
+        t0 = time.perf_counter()
+        frames = sim.run()
+        elapsed = time.perf_counter() - t0
+    totals = sim.clock.totals
+    wind = sum(v for k, v in totals.items() if k in WIND_STAGES) / frames
+    stages = {k: v / frames for k, v in totals.items() if v > 0}
+    return {
+        "frames": frames,
+        "s_per_frame": elapsed / frames,
+        "wind_s_per_frame": wind,
+        "branches_s_per_frame": totals.get("branches", 0.0) / frames,
+        "wind_steps_per_frame": sim.steps.wind_steps,
+        "particles": sim.wind.particle_count,
+        "segments": sim.forest.segment_count,
+        "stages_s_per_frame": stages,
+    }
+
+
+def _in_process(kind: str, args: list, threads: int) -> dict:
+    """This file's `kind` with `args` in its own process at `threads` numba threads."""
+    env = dict(os.environ, NUMBA_NUM_THREADS=str(threads))
+    out = subprocess.run(
+        [sys.executable, __file__, kind, json.dumps(args)],
+        capture_output=True, text=True, check=True, env=env,
+    )  # fmt: skip
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _per_particle_step(run: dict) -> float:
+    """ns of the wind step per particle-step of a coupled run."""
+    return run["wind_s_per_frame"] / run["wind_steps_per_frame"] / run["particles"] * 1e9
+
+
+def _stages(run: dict) -> str:
+    return ", ".join(f"{k} {v * 1e3:.1f}" for k, v in run["stages_s_per_frame"].items())
+
+
+def measure() -> dict:
+    """Every run of the table: an empty box, then the demo at 2 and 1 threads; another
+    empty box, then the stand at 2 and 1 threads. Each coupled run is compared with the
+    box timed just before it (the host's speed moved 1.6x between two boxes of one run)."""
+    runs = {}
+    for name, path, seconds in (
+        ("demo", DEMO_CONFIG, DEMO_SECONDS),
+        ("stand18", STAND_CONFIG, STAND_SECONDS),
+    ):
+        runs["box", name] = _in_process("box", [list(BOX), 10], 2)
+        for threads in (2, 1):
+            runs[name, threads] = _in_process("frame", [str(path), seconds], threads)
+    return runs
+
+
+def table(runs: dict) -> list[dict]:
+    """The issue's rows from `measure`'s runs: (figure, value(s), target, holds). The
+    empty box's ratio to the reference is taken in each of its two runs (both must
+    hold)."""
+    demo, demo1 = runs["demo", 2], runs["demo", 1]
+    stand, stand1 = runs["stand18", 2], runs["stand18", 1]
+
+    def wind_ratio(name):
+        return _per_particle_step(runs[name, 2]) / runs["box", name]["ns_per_particle_step"]
+
+    def box_ratio(name):
+        box = runs["box", name]
+        return box["median_s"] * 1e3 / box["reference_ms"]
+
+    rows = [
+        ("stand18 wind step per particle-step / empty box's", [wind_ratio("stand18")],
+         "<= 1.3", lambda v: v <= 1.3),
+        ("demo wind step per particle-step / empty box's", [wind_ratio("demo")],
+         "<= 1.3", lambda v: v <= 1.3),
+        ("stand18, 2 threads / 1 thread speed-up", [stand1["s_per_frame"] / stand["s_per_frame"]],
+         ">= 1.5", lambda v: v >= 1.5),
+        ("demo, 2 threads / 1 thread speed-up", [demo1["s_per_frame"] / demo["s_per_frame"]],
+         ">= 1.5", lambda v: v >= 1.5),
+        ("stand18 coupled frame / (its wind step + its branch step)",
+         [stand["s_per_frame"] / (stand["wind_s_per_frame"] + stand["branches_s_per_frame"])],
+         "<= 1.2", lambda v: v <= 1.2),
+        ("demo, frames per second without output", [1.0 / demo["s_per_frame"]],
+         f">= {REAL_TIME_FPS:.0f} (real time)", lambda v: v >= REAL_TIME_FPS),
+        ("empty FLIP step / plain-numba transfer reference",
+         [box_ratio("demo"), box_ratio("stand18")], "<= 1.1", lambda v: v <= 1.1),
+    ]  # fmt: skip
+    return [
+        {"figure": name, "values": values, "target": target,
+         "holds": all(bool(test(v)) for v in values)}
+        for name, values, target, test in rows
+    ]  # fmt: skip
+
+
+def run() -> list[dict]:
+    """`make bench`'s rows: the table, then each run's stage breakdown."""
+    runs = measure()
+    out = []
+    for row in table(runs):
+        out.append(
+            {
+                "benchmark": f"issue 34: {row['figure']}",
+                "median_s": 0.0,
+                "min_s": 0.0,
+                "repeats": 0,
+                "rate": " / ".join(f"{v:.2f}" for v in row["values"])
+                + f" (target {row['target']}: {'holds' if row['holds'] else 'does not hold'})",
+                "row": row,
+            }
+        )
+    for name in ("demo", "stand18"):
+        box = runs["box", name]
+        out.append(
+            {
+                "benchmark": f"issue 34: empty box {'x'.join(map(str, BOX))}, before the"
+                f" {name} runs, {box['particles']:,} particles, 2 threads",
+                "median_s": box["median_s"],
+                "min_s": box["min_s"],
+                "repeats": box["repeats"],
+                "rate": f"{box['ns_per_particle_step']:.0f} ns/particle-step; reference"
+                f" {box['reference_ms']:.1f} ms; stages ms: "
+                + ", ".join(f"{k} {v:.1f}" for k, v in box["stages_ms"].items()),
+                "result": box,
+            }
+        )
+    for key in (("demo", 2), ("demo", 1), ("stand18", 2), ("stand18", 1)):
+        r = runs[key]
+        out.append(
+            {
+                "benchmark": f"issue 34: {key[0]}, {key[1]} thread{'s' if key[1] > 1 else ''}"
+                f" ({r['frames']} frames, {r['segments']:,} segments,"
+                f" {r['particles']:,} particles)",
+                "median_s": r["s_per_frame"],
+                "min_s": r["s_per_frame"],
+                "repeats": r["frames"],
+                "rate": f"{r['s_per_frame'] * 1e3:.1f} ms/frame; wind"
+                f" {_per_particle_step(r):.0f} ns/particle-step; stages ms/frame: {_stages(r)}",
+                "result": r,
+            }
+        )
+    return out
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(HERE))
+    if len(sys.argv) == 3 and sys.argv[1] == "box":
+        from bench_flip import _box
+
+        shape, steps = json.loads(sys.argv[2])
+        print(json.dumps(_box(tuple(shape), steps, {})))
+    elif len(sys.argv) == 3 and sys.argv[1] == "frame":
+        path, seconds = json.loads(sys.argv[2])
+        print(json.dumps(_frame(path, seconds)))
+    else:
+        for row in run():
+            print(row["benchmark"], "|", row["rate"])
