@@ -21,6 +21,10 @@ solved by tau = A tanh(c t + phi) (tau < A) or A coth(c t + phi) (tau > A), with
 A = sqrt(a / b), c = sqrt(a b); and d ln k / dt = 2 C_mu Q tau - 1 / tau integrates to
 logs of cosh and sinh. The step is exact for constant Q, so it is stable at any dt for
 this stiff system (no explicit step could take the early-decay rates eps / k ~ 1/dt).
+The budget's kernels take numpy's error model (`error_model="numpy"`): a division by
+zero gives inf or nan where Python's would raise, so no zero test precedes each of the
+step's dozen divisions (12% of the step, issue 34); the bits of every finite step are
+the same.
 With Q = 0 it is the closed-form decay [3.6-3.8]: tau grows as tau0 + a t and
 k = k0 (1 + t / t0)^(-n), eps = eps0 (1 + t / t0)^(-(n + 1)), n = 1 / a,
 t0 = n k0 / eps0; stepping it from the current values composes exactly (t0 moves
@@ -33,7 +37,7 @@ from numba import njit, prange
 from treewind.kernels.transfer import _corner, corner_weights
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def k_eps_step(k, eps, q, dt, c_mu, c1, c2, production_threshold):
     """One particle's (k, eps) after dt seconds at strain rate q = Q (1/s^2), before
     floors. Decay [3.6-3.8] where production is below `production_threshold` x eps.
@@ -61,7 +65,7 @@ def k_eps_step(k, eps, q, dt, c_mu, c1, c2, production_threshold):
     return _riccati_step(k, tau, q, dt, a, b, np.sqrt(a / b), c_mu, c1)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _riccati_step(k, tau, q, dt, a, b, big, c_mu, c1):
     """`k_eps_step` with production: (k, eps) after dt from k and tau = k / eps, with
     a = C_eps2 - 1, b = (C_eps1 - 1) C_mu 2 q and the fixed point big = A = sqrt(a / b)."""
@@ -89,7 +93,7 @@ def _riccati_step(k, tau, q, dt, a, b, big, c_mu, c1):
     return k1, k1 / tau1
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def advance_k_eps(tke, q, dt, c_mu, c1, c2, k_floor, eps_floor, production_threshold):
     """Advance every particle's (k, eps) by dt: tke (n, 2) [k m^2/s^2, eps m^2/s^3] in
     place, q (n,) 1/s^2 the off-diagonal strain sum; k and eps kept above the floors."""
@@ -101,7 +105,7 @@ def advance_k_eps(tke, q, dt, c_mu, c1, c2, k_floor, eps_floor, production_thres
         tke[p, 1] = max(eps1, eps_floor)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def durbin_time_scale(strain_sq, c_mu):
     """T_b = 0.6 / (sqrt(6) C_mu |S|), s, |S| = sqrt(S_ij S_ij) from strain_sq = S_ij S_ij
     (1/s^2): Durbin's (1996) realizability bound on the turbulence time scale (inf
@@ -111,7 +115,7 @@ def durbin_time_scale(strain_sq, c_mu):
     return 0.6 / (np.sqrt(6.0) * c_mu * np.sqrt(strain_sq))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _bounded_k_eps_step(k, eps, q, t_bound, dt, c_mu, c1, c2):
     """(k, eps) after dt with nu_t = C_mu k T_b (the bound acting, tau >= T_b): the
     production P = 2 C_mu T_b Q k = alpha k is linear in k, and tau = k / eps obeys
@@ -134,7 +138,7 @@ def _bounded_k_eps_step(k, eps, q, t_bound, dt, c_mu, c1, c2):
     return k1, k1 / tau1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def k_eps_step_bounded(k, eps, q, strain_sq, dt, c_mu, c1, c2, production_threshold):
     """`k_eps_step` with the production's nu_t bounded as the momentum's is: nu_t = C_mu
     k min(tau, T_b), T_b Durbin's (`durbin_time_scale` of the full strain strain_sq =
@@ -168,7 +172,7 @@ def k_eps_step_bounded(k, eps, q, strain_sq, dt, c_mu, c1, c2, production_thresh
     return _bounded_k_eps_step(k1, eps1, q, t_bound, dt - crossing, c_mu, c1, c2)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def advance_k_eps_bounded(
     tke, q, strain_sq, dt, c_mu, c1, c2, k_floor, eps_floor, production_threshold
 ):
@@ -301,7 +305,7 @@ def sample_cells(field, position, origin, h, y_periodic, out):
         out[p] = _trilinear_cells(field, i, j, j1, k, fx, fy, fz)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def advance_k_eps_bounded_sampled(
     tke, q_cells, strain_sq_cells, position, origin, h, y_periodic, dt, c_mu, c1, c2,
     k_floor, eps_floor, production_threshold,
@@ -591,7 +595,7 @@ def cell_mean_tke_sorted(position, tke, slab_start, origin, h, k_floor, eps_floo
         plane_means(plane, count, k_floor, eps_floor)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def advance_k_eps_bounded_slabs(
     tke, q_cells, strain_sq_cells, position, slab_start, origin, h, y_periodic, dt, c_mu,
     c1, c2, k_floor, eps_floor, production_threshold, out,
