@@ -6,6 +6,8 @@ hour) moves both sides together:
 
 - the wind step per particle-step, the demo's and the 18-tree stand's, over the empty
   64 x 32 x 32 box's (uniform inflow, no tke: `bench_flip._box`) timed just before;
+  and, without a target, the demo's over the same box with the demo's wind physics (its
+  log layer, the tke budget and the closure), which leaves what the trees add;
 - 2 threads over 1, the demo and the stand (each in its own process,
   NUMBA_NUM_THREADS);
 - the stand's coupled frame over its wind step plus its branch step (what the frame
@@ -49,6 +51,22 @@ def _config(path: Path, duration: float):
     data["time"].pop("frames", None)
     data["output"] = {"cache": {"enabled": False}}
     return parse_config(yaml.safe_dump(data), source=str(path))
+
+
+def _budget_box() -> tuple:
+    """The empty box with the demo's wind physics: its log layer (z0 = 0.05 m, 4 m/s at
+    10 m), the tke budget and the sub-grid closure at the config's defaults; (changes,
+    profile, speed) for `bench_flip._box`."""
+    from treewind.config.wind import TurbulenceConfig
+    from treewind.parameters import closure_parameters, default_tke_parameters
+    from treewind.physics.wind import Profile
+
+    profile = Profile.log(roughness_length=0.05, reference_height=10.0, displacement_height=0.0)
+    changes = {
+        "tke": default_tke_parameters(),
+        "closure": closure_parameters(TurbulenceConfig()),
+    }
+    return changes, profile, 4.0
 
 
 def _frame(path: str, duration: float) -> dict:
@@ -109,6 +127,8 @@ def measure() -> dict:
         ("stand18", STAND_CONFIG, STAND_SECONDS),
     ):
         runs["box", name] = _in_process("box", [list(BOX), 10], 2)
+        if name == "demo":
+            runs["budget box"] = _in_process("budget_box", [list(BOX), 10], 2)
         for threads in (2, 1):
             runs[name, threads] = _in_process("frame", [str(path), seconds], threads)
     return runs
@@ -133,6 +153,9 @@ def table(runs: dict) -> list[dict]:
          "<= 1.3", lambda v: v <= 1.3),
         ("demo wind step per particle-step / empty box's", [wind_ratio("demo")],
          "<= 1.3", lambda v: v <= 1.3),
+        ("demo wind step per particle-step / the box's with the demo's budget and closure"
+         " (no target)", [_per_particle_step(demo) / runs["budget box"]["ns_per_particle_step"]],
+         "none", lambda v: True),
         ("stand18, 2 threads / 1 thread speed-up", [stand1["s_per_frame"] / stand["s_per_frame"]],
          ">= 1.5", lambda v: v >= 1.5),
         ("demo, 2 threads / 1 thread speed-up", [demo1["s_per_frame"] / demo["s_per_frame"]],
@@ -168,8 +191,11 @@ def run() -> list[dict]:
                 "row": row,
             }
         )
-    for name in ("demo", "stand18"):
-        box = runs["box", name]
+    for name, box in (
+        ("demo", runs["box", "demo"]),
+        ("stand18", runs["box", "stand18"]),
+        ("demo (with its budget and closure)", runs["budget box"]),
+    ):
         out.append(
             {
                 "benchmark": f"issue 34: empty box {'x'.join(map(str, BOX))}, before the"
@@ -208,6 +234,11 @@ if __name__ == "__main__":
 
         shape, steps = json.loads(sys.argv[2])
         print(json.dumps(_box(tuple(shape), steps, {})))
+    elif len(sys.argv) == 3 and sys.argv[1] == "budget_box":
+        from bench_flip import _box
+
+        shape, steps = json.loads(sys.argv[2])
+        print(json.dumps(_box(tuple(shape), steps, *_budget_box())))
     elif len(sys.argv) == 3 and sys.argv[1] == "frame":
         path, seconds = json.loads(sys.argv[2])
         print(json.dumps(_frame(path, seconds)))

@@ -58,31 +58,36 @@ def _reset_peak() -> None:
         pass
 
 
-def _flip(shape, changes):
+def _flip(shape, changes, profile=None, speed=5.0):
+    """An empty box of 1 m cells, `changes` to the FlipParameters; a uniform inflow of
+    `speed` m/s, or that `profile`'s."""
     from treewind.parameters import default_flip_parameters
     from treewind.physics.flip import FlipWind
     from treewind.physics.wind import MeanWind, Profile
 
-    wind = MeanWind([0.0], [5.0], Profile.uniform(), direction=0.0, gusts=None)
+    profile = Profile.uniform() if profile is None else profile
+    wind = MeanWind([0.0], [speed], profile, direction=0.0, gusts=None)
     params = default_flip_parameters(
         origin=(0.0, -shape[1] / 2, 0.0), size=shape, cell=1.0, seed=0, **changes
     )
     return FlipWind(params, wind)
 
 
-def _box(shape, steps, changes) -> dict:
+def _box(shape, steps, changes, profile=None, speed=5.0) -> dict:
     """One empty box, in this process: medians per step and per stage, the reference
-    loop's step on the same particles, peak memory."""
+    loop's step on the same particles, peak memory (`_flip`'s arguments)."""
     import numpy as np
     from reference_transfers import ReferenceTransfers
 
-    warm = _flip((8, 4, 4), changes)  # compiled code loaded before the memory is measured
+    warm = _flip(
+        (8, 4, 4), changes, profile, speed
+    )  # compiled code loaded before the memory is measured
     for _ in range(2):
         warm.step(warm.cfl_dt(1.0), 0.0)
     del warm
     _reset_peak()
     before = _status("VmRSS")
-    flip = _flip(shape, changes)
+    flip = _flip(shape, changes, profile, speed)
     t = 0.0
     for _ in range(3):  # warm-up
         dt = flip.cfl_dt(1.0)
