@@ -23,8 +23,6 @@ and the frame loop's (branches, coupling, ...), per frame.
 """
 
 import json
-import os
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -99,13 +97,11 @@ def _frame(path: str, duration: float) -> dict:
 
 
 def _in_process(kind: str, args: list, threads: int) -> dict:
-    """This file's `kind` with `args` in its own process at `threads` numba threads."""
-    env = dict(os.environ, NUMBA_NUM_THREADS=str(threads))
-    out = subprocess.run(
-        [sys.executable, __file__, kind, json.dumps(args)],
-        capture_output=True, text=True, check=True, env=env,
-    )  # fmt: skip
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    """This file's `kind` with `args` at `threads` numba threads (`run_in_process`)."""
+    sys.path.insert(0, str(HERE))
+    from bench_flip import run_in_process
+
+    return run_in_process(__file__, kind, args, threads)
 
 
 def _per_particle_step(run: dict) -> float:

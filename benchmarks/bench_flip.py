@@ -128,15 +128,20 @@ def _box(shape, steps, changes, profile=None, speed=5.0) -> dict:
     }
 
 
-def _in_process(kind: str, args: list, threads: int) -> dict:
-    """This file's `kind` ("box" or "stand") with `args`, in its own process with
-    NUMBA_NUM_THREADS=threads; its JSON result."""
+def run_in_process(script: str, kind: str, args: list, threads: int) -> dict:
+    """`script`'s `kind` with `args` (JSON), in its own process with
+    NUMBA_NUM_THREADS=threads; the JSON result it prints last."""
     env = dict(os.environ, NUMBA_NUM_THREADS=str(threads))
     out = subprocess.run(
-        [sys.executable, __file__, kind, json.dumps(args)],
+        [sys.executable, script, kind, json.dumps(args)],
         capture_output=True, text=True, check=True, env=env,
     )  # fmt: skip
     return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _in_process(kind: str, args: list, threads: int) -> dict:
+    """This file's `kind` ("box" or "stand") with `args` (`run_in_process`)."""
+    return run_in_process(__file__, kind, args, threads)
 
 
 def boxes() -> list[dict]:

@@ -20,7 +20,7 @@ Cell fields (nx, ny, nz); particles' tke (n, 2) [k m^2/s^2, eps m^2/s^3].
 import numpy as np
 from numba import njit, prange
 
-from treewind.kernels.turbulence import add_to_plane, plane_means
+from treewind.kernels.turbulence import add_to_plane, empty_plane, plane_means
 
 
 @njit(cache=True, parallel=True)
@@ -217,11 +217,9 @@ def close_particle_tke_slabs(
     slabs, and the cells' mean k and eps after it in the same pass, out (nx, ny, nz, 2)
     (`kernels.turbulence.cell_mean_tke_sorted`'s bits at any thread count)."""
     scale = c_mu**0.75
-    nx, ny, nz = out.shape[0], out.shape[1], out.shape[2]
-    for i in prange(nx):
-        count = np.zeros((ny, nz))
-        plane = out[i]
-        plane[:] = 0.0
+    ny, nz = out.shape[1], out.shape[2]
+    for i in prange(out.shape[0]):
+        plane, count = empty_plane(out, i)
         for p in range(slab_start[i], slab_start[i + 1]):
             _close_one(
                 position, tke, p, origin, h, ratio, k_floor, eps_floor, wake, sink, dt,
@@ -276,18 +274,24 @@ def _fixed_face(c, y_periodic, i, j, k, n0, n1, n2):
     return k == 0 or k == n2 - 1
 
 
+@njit(cache=True, inline="always")
+def _laplacian_plane(q, b0, b1, b2, c, y_periodic, i, out):
+    """`face_laplacian_into` of the faces q[i] (one x plane), into out[i]."""
+    n0, n1, n2 = q.shape
+    for j in range(n1):
+        for k in range(n2):
+            if _fixed_face(c, y_periodic, i, j, k, n0, n1, n2):
+                out[i, j, k] = 0.0
+            else:
+                out[i, j, k] = _face_flux_sum(q, b0, b1, b2, c, y_periodic, i, j, k)
+
+
 @njit(cache=True, parallel=True)
 def face_laplacian_into(q, b0, b1, b2, c, y_periodic, out):
     """out (q.shape) = div(nu grad q) h^2 at the faces of component c's face grid q,
     zero at the fixed faces (`_fixed_face`); b0, b1, b2 as in `diffuse_faces`."""
-    n0, n1, n2 = q.shape
-    for i in prange(n0):
-        for j in range(n1):
-            for k in range(n2):
-                if _fixed_face(c, y_periodic, i, j, k, n0, n1, n2):
-                    out[i, j, k] = 0.0
-                else:
-                    out[i, j, k] = _face_flux_sum(q, b0, b1, b2, c, y_periodic, i, j, k)
+    for i in prange(q.shape[0]):
+        _laplacian_plane(q, b0, b1, b2, c, y_periodic, i, out)
 
 
 @njit(cache=True, parallel=True)
@@ -298,16 +302,10 @@ def diffuse_faces(q, b0, b1, b2, c, y_periodic, scale, substeps, lap):
     whole-array numpy flux differences it replaced). b0, b1, b2: the viscosities
     between neighbouring faces along x, y, z (m^2/s, `physics.closure.pair_viscosity`);
     lap (q.shape) scratch."""
-    n0, n1, n2 = q.shape
     for _ in range(substeps):
-        for i in prange(n0):
-            for j in range(n1):
-                for k in range(n2):
-                    if _fixed_face(c, y_periodic, i, j, k, n0, n1, n2):
-                        lap[i, j, k] = 0.0
-                    else:
-                        lap[i, j, k] = _face_flux_sum(q, b0, b1, b2, c, y_periodic, i, j, k)
-        for i in prange(n0):
-            for j in range(n1):
-                for k in range(n2):
+        for i in prange(q.shape[0]):
+            _laplacian_plane(q, b0, b1, b2, c, y_periodic, i, lap)
+        for i in prange(q.shape[0]):
+            for j in range(q.shape[1]):
+                for k in range(q.shape[2]):
                     q[i, j, k] += scale * lap[i, j, k]

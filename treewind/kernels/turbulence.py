@@ -305,6 +305,24 @@ def sample_cells(field, position, origin, h, y_periodic, out):
         out[p] = _trilinear_cells(field, i, j, j1, k, fx, fy, fz)
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _budget_one(
+    tke, p, q_cells, strain_sq_cells, position, origin, h, y_periodic, dt, c_mu, c1, c2,
+    k_floor, eps_floor, production_threshold,
+):  # fmt: skip
+    """Particle p's q and strain_sq sampled from their cells, then its bounded k-epsilon
+    step over dt, floored (`advance_k_eps_bounded_sampled`)."""
+    nx, ny, nz = q_cells.shape
+    i, j, j1, k, fx, fy, fz = _particle_cell_stencil(position, p, origin, h, nx, ny, nz, y_periodic)
+    q = _trilinear_cells(q_cells, i, j, j1, k, fx, fy, fz)
+    strain_sq = _trilinear_cells(strain_sq_cells, i, j, j1, k, fx, fy, fz)
+    k0 = max(tke[p, 0], k_floor)
+    eps0 = max(tke[p, 1], eps_floor)
+    k1, eps1 = k_eps_step_bounded(k0, eps0, q, strain_sq, dt, c_mu, c1, c2, production_threshold)
+    tke[p, 0] = max(k1, k_floor)
+    tke[p, 1] = max(eps1, eps_floor)
+
+
 @njit(cache=True, error_model="numpy", parallel=True)
 def advance_k_eps_bounded_sampled(
     tke, q_cells, strain_sq_cells, position, origin, h, y_periodic, dt, c_mu, c1, c2,
@@ -314,20 +332,11 @@ def advance_k_eps_bounded_sampled(
     cell-centred fields q_cells, strain_sq_cells (nx, ny, nz) 1/s^2 in the same pass
     (`sample_cells` of both, the stencil found once): the same bits as the three
     kernels in turn, without the two (n,) arrays between them (issue 34)."""
-    nx, ny, nz = q_cells.shape
     for p in prange(tke.shape[0]):
-        i, j, j1, k, fx, fy, fz = _particle_cell_stencil(
-            position, p, origin, h, nx, ny, nz, y_periodic
-        )
-        q = _trilinear_cells(q_cells, i, j, j1, k, fx, fy, fz)
-        strain_sq = _trilinear_cells(strain_sq_cells, i, j, j1, k, fx, fy, fz)
-        k0 = max(tke[p, 0], k_floor)
-        eps0 = max(tke[p, 1], eps_floor)
-        k1, eps1 = k_eps_step_bounded(
-            k0, eps0, q, strain_sq, dt, c_mu, c1, c2, production_threshold
-        )
-        tke[p, 0] = max(k1, k_floor)
-        tke[p, 1] = max(eps1, eps_floor)
+        _budget_one(
+            tke, p, q_cells, strain_sq_cells, position, origin, h, y_periodic, dt, c_mu, c1,
+            c2, k_floor, eps_floor, production_threshold,
+        )  # fmt: skip
 
 
 @njit(cache=True, parallel=True)
@@ -554,6 +563,14 @@ def cell_mean_tke(position, tke, origin, h, k_floor, eps_floor, out):
 
 
 @njit(cache=True, inline="always")
+def empty_plane(out, i):
+    """x slab i of the cells' sums out (nx, ny, nz, 2), zeroed, and its counts (ny, nz)."""
+    plane = out[i]
+    plane[:] = 0.0
+    return plane, np.zeros((out.shape[1], out.shape[2]))
+
+
+@njit(cache=True, inline="always")
 def add_to_plane(plane, count, position, tke, p, origin, h, ny, nz):
     """Particle p's k and eps into its cell (j, k) of one x slab's plane (ny, nz, 2),
     count (ny, nz) its particles."""
@@ -585,11 +602,9 @@ def cell_mean_tke_sorted(position, tke, slab_start, origin, h, k_floor, eps_floo
     x (the same floor of the unmodified x both kernels take), so each slab fills only
     out[i] and sums its cells in row order: the serial kernel's bits at any thread
     count. out (nx, ny, nz, 2)."""
-    nx, ny, nz = out.shape[0], out.shape[1], out.shape[2]
-    for i in prange(nx):
-        count = np.zeros((ny, nz))
-        plane = out[i]
-        plane[:] = 0.0
+    ny, nz = out.shape[1], out.shape[2]
+    for i in prange(out.shape[0]):
+        plane, count = empty_plane(out, i)
         for p in range(slab_start[i], slab_start[i + 1]):
             add_to_plane(plane, count, position, tke, p, origin, h, ny, nz)
         plane_means(plane, count, k_floor, eps_floor)
@@ -604,23 +619,13 @@ def advance_k_eps_bounded_slabs(
     over the x slabs (`cell_mean_tke_sorted`'s), and the cells' mean k and eps after
     the step in the same pass, out (nx, ny, nz, 2): the bits of the two kernels in
     turn, at any thread count (issue 34: one pass over the particles fewer)."""
-    nx, ny, nz = out.shape[0], out.shape[1], out.shape[2]
-    for i in prange(nx):
-        count = np.zeros((ny, nz))
-        plane = out[i]
-        plane[:] = 0.0
+    ny, nz = out.shape[1], out.shape[2]
+    for i in prange(out.shape[0]):
+        plane, count = empty_plane(out, i)
         for p in range(slab_start[i], slab_start[i + 1]):
-            ci, cj, cj1, ck, fx, fy, fz = _particle_cell_stencil(
-                position, p, origin, h, nx, ny, nz, y_periodic
-            )
-            q = _trilinear_cells(q_cells, ci, cj, cj1, ck, fx, fy, fz)
-            strain_sq = _trilinear_cells(strain_sq_cells, ci, cj, cj1, ck, fx, fy, fz)
-            k0 = max(tke[p, 0], k_floor)
-            eps0 = max(tke[p, 1], eps_floor)
-            k1, eps1 = k_eps_step_bounded(
-                k0, eps0, q, strain_sq, dt, c_mu, c1, c2, production_threshold
-            )
-            tke[p, 0] = max(k1, k_floor)
-            tke[p, 1] = max(eps1, eps_floor)
+            _budget_one(
+                tke, p, q_cells, strain_sq_cells, position, origin, h, y_periodic, dt, c_mu,
+                c1, c2, k_floor, eps_floor, production_threshold,
+            )  # fmt: skip
             add_to_plane(plane, count, position, tke, p, origin, h, ny, nz)
         plane_means(plane, count, k_floor, eps_floor)
