@@ -59,7 +59,11 @@ PARALLEL_MIN_SECONDS = 2e-3
 #: sample_velocity took 242 ns (scaled by 55/242). tree_spin (issue 35: a rotation and a sum
 #: per segment) is estimated at an eighth of sample_velocity's trilinear sample.
 #: close_particle_tke (issue 34) fuses scale_particle_tke, canopy_sources and
-#: length_limit: the sum of theirs.
+#: length_limit: the sum of theirs. Issue 34 also corrected four entries that `make
+#: bench` had measured at 3-9x the table (their kernels grew since: the log wall's strain,
+#: the drag's Jacobian; the gather of a (n, 3) row): gather_rows, cell_strain,
+#: cell_mean_tke and drag, from the bench of 2026-12-24 (sample_velocity 45.5 ns:
+#: scaled by 55/45.5). The gathers of a reseeding then run on both threads.
 SERIAL_SECONDS_PER_ITEM = {
     "divergence": 0.6e-9,
     "pcg": 3.4e-9,
@@ -69,16 +73,16 @@ SERIAL_SECONDS_PER_ITEM = {
     "g2p": 86e-9,
     "sample_velocity": 55e-9,
     "max_abs": 2.1e-9,
-    "gather_rows": 1.8e-9,
+    "gather_rows": 6.9e-9,
     "sort_cells": 10e-9,
     "sample_points": 100e-9,
     "spread_points": 72e-9,
-    "cell_strain": 3.5e-9,
+    "cell_strain": 39e-9,
     "sample_cells": 19e-9,
-    "cell_mean_tke": 4.9e-9,
+    "cell_mean_tke": 30e-9,
     "strain_particles": 6.8e-6,
     "k_eps": 34e-9,
-    "drag": 6.6e-9,
+    "drag": 50e-9,
     "noise": 38e-9,
     "articulated": 780e-9,
     "tree_spin": 10e-9,
