@@ -19,7 +19,9 @@ hour) moves both sides together:
 
 Each run is timed after a one-frame warm-up in the same process (the compiled kernels
 loaded), from the run's own stage clock: the wind's stages (`bench_flip.WIND_STAGES`)
-and the frame loop's (branches, coupling, ...), per frame.
+and the frame loop's (branches, coupling, ...), per frame. A frame is the frame loop's
+time (its stages' laps partition it); the run's head and tail (the resolved config, the
+cache's topology, the run record) are reported apart, once per run.
 """
 
 import json
@@ -84,9 +86,13 @@ def _frame(path: str, duration: float) -> dict:
     totals = sim.clock.totals
     wind = sum(v for k, v in totals.items() if k in WIND_STAGES) / frames
     stages = {k: v / frames for k, v in totals.items() if v > 0}
+    loop = sum(totals.values())
     return {
         "frames": frames,
-        "s_per_frame": elapsed / frames,
+        # the frame loop (its stages' laps partition it); the run's head (the resolved
+        # config, the topology: 0.27 s for the stand) and tail apart
+        "s_per_frame": loop / frames,
+        "head_and_tail_s": elapsed - loop,
         "wind_s_per_frame": wind,
         "branches_s_per_frame": totals.get("branches", 0.0) / frames,
         "wind_steps_per_frame": sim.steps.wind_steps,
@@ -215,7 +221,8 @@ def run() -> list[dict]:
                 "median_s": r["s_per_frame"],
                 "min_s": r["s_per_frame"],
                 "repeats": r["frames"],
-                "rate": f"{r['s_per_frame'] * 1e3:.1f} ms/frame; wind"
+                "rate": f"{r['s_per_frame'] * 1e3:.1f} ms/frame (the run's head and tail"
+                f" {r['head_and_tail_s']:.2f} s once); wind"
                 f" {_per_particle_step(r):.0f} ns/particle-step; stages ms/frame: {_stages(r)}",
                 "result": r,
             }
