@@ -3,7 +3,7 @@
 # is the drag on the branches. Sub-grid gusts: U = u + alpha sqrt(k) V with k
 # from the tke budget [§3.1]: k-epsilon on the wind particles (the approaching wind
 # carries the surface layer's tke; the crown's shear adds more to its wake) and the
-# arboreal tke the segments hold. About 30 s on 2 cores:
+# arboreal tke the segments hold. About 15 s on 2 cores:
 #   treewind simulate configs/demo.yaml -o out/demo
 # It writes every output: cache/, gltf/stand.glb, usd/stand.usdc and exr/ slices.
 # `treewind config check configs/flip_demo.yaml` prints every value. SI units.
