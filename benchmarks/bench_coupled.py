@@ -12,16 +12,17 @@ hour) moves both sides together:
   NUMBA_NUM_THREADS);
 - the stand's coupled frame over its wind step plus its branch step (what the frame
   adds around the two: coupling, noise, drag, kinematics, output);
-- the demo's frames per second without output (the cache off; nothing else written);
+- the demo's frames per second without output (no cache, glTF, USD or EXR);
 - the empty box's whole step over the plain-numba transfer loop's
   (`reference_transfers.py`, P2G + G2P + RK2 without pressure, timed on the same
   particles in the same process).
 
 Each run is timed after a one-frame warm-up in the same process (the compiled kernels
 loaded), from the run's own stage clock: the wind's stages (`bench_flip.WIND_STAGES`)
-and the frame loop's (branches, coupling, ...), per frame. A frame is the frame loop's
-time (its stages' laps partition it); the run's head and tail (the resolved config, the
-cache's topology, the run record) are reported apart, once per run.
+and the frame loop's (branches, coupling, ...), each the median over the run's frames.
+A frame is the frame loop's time (its stages' laps partition it); the run's head and
+tail (the resolved config, the cache's topology, the run record) are reported apart,
+once per run.
 """
 
 import json
@@ -41,7 +42,9 @@ REAL_TIME_FPS = 24.0
 
 
 def _config(path: Path, duration: float):
-    """A shipped config for `duration` s with no output written (the cache off)."""
+    """A shipped config for `duration` s with no output written: the cache, the glTF
+    and the USD off, no EXR slices (the run's head still writes its resolved config and
+    the cache's topology, reported apart)."""
     import yaml
 
     from treewind.config import parse_config
@@ -49,7 +52,11 @@ def _config(path: Path, duration: float):
     data = yaml.safe_load(path.read_text())
     data["time"]["duration"] = duration
     data["time"].pop("frames", None)
-    data["output"] = {"cache": {"enabled": False}}
+    data["output"] = {
+        "cache": {"enabled": False},
+        "gltf": {"enabled": False},
+        "usd": {"enabled": False},
+    }
     return parse_config(yaml.safe_dump(data), source=str(path))
 
 
@@ -70,7 +77,11 @@ def _budget_box() -> tuple:
 
 
 def _frame(path: str, duration: float) -> dict:
-    """One coupled run, in this process: per-frame seconds of the frame and its stages."""
+    """One coupled run, in this process: the medians over its frames of the frame loop's
+    time, its wind stages' and its branches' (robust to a burst of load on the host, which
+    moved a run's mean by 1.2x), and each stage's per-frame median."""
+    import statistics
+
     sys.path.insert(0, str(HERE))
     from bench_flip import WIND_STAGES
 
@@ -80,25 +91,40 @@ def _frame(path: str, duration: float) -> dict:
     with TemporaryDirectory() as tmp:
         Simulation(config, Path(tmp) / "warm").run(frames=1)
         sim = Simulation(config, Path(tmp) / "timed")
+        snapshots = [{}]  # the clock's totals after each frame
+
+        def after_frame(frame, last, t):
+            snapshots.append(dict(sim.clock.totals))
+
         t0 = time.perf_counter()
-        frames = sim.run()
+        frames = sim.run(progress=after_frame)
         elapsed = time.perf_counter() - t0
-    totals = sim.clock.totals
-    wind = sum(v for k, v in totals.items() if k in WIND_STAGES) / frames
-    stages = {k: v / frames for k, v in totals.items() if v > 0}
-    loop = sum(totals.values())
+    per_frame = [
+        {k: v - before.get(k, 0.0) for k, v in after.items()}
+        for before, after in zip(snapshots[:-1], snapshots[1:], strict=True)
+    ]
+    stages = sorted({k for frame in per_frame for k in frame})
+
+    def median(values):
+        return statistics.median(values)
+
+    loop = [sum(frame.values()) for frame in per_frame]
     return {
         "frames": frames,
         # the frame loop (its stages' laps partition it); the run's head (the resolved
         # config, the topology: 0.27 s for the stand) and tail apart
-        "s_per_frame": loop / frames,
-        "head_and_tail_s": elapsed - loop,
-        "wind_s_per_frame": wind,
-        "branches_s_per_frame": totals.get("branches", 0.0) / frames,
+        "s_per_frame": median(loop),
+        "head_and_tail_s": elapsed - sum(loop),
+        "wind_s_per_frame": median(
+            [sum(v for k, v in frame.items() if k in WIND_STAGES) for frame in per_frame]
+        ),
+        "branches_s_per_frame": median([frame.get("branches", 0.0) for frame in per_frame]),
         "wind_steps_per_frame": sim.steps.wind_steps,
         "particles": sim.wind.particle_count,
         "segments": sim.forest.segment_count,
-        "stages_s_per_frame": stages,
+        "stages_s_per_frame": {
+            k: median([frame.get(k, 0.0) for frame in per_frame]) for k in stages
+        },
     }
 
 
