@@ -5,7 +5,8 @@ noisy machine (its speed moved 4x between days in earlier notes, and 1.3x within
 hour) moves both sides together:
 
 - the wind step per particle-step, the demo's and the 18-tree stand's, over the empty
-  64 x 32 x 32 box's (uniform inflow, no tke: `bench_flip._box`) timed just before;
+  64 x 32 x 32 box's (uniform inflow, no tke: `bench_flip._box`), the quicker of the
+  boxes timed just before and just after the runs;
   and, without a target, the demo's over the same box with the demo's wind physics (its
   log layer, the tke budget and the closure), which leaves what the trees add;
 - 2 threads over 1, the demo and the stand (each in its own process,
@@ -15,7 +16,8 @@ hour) moves both sides together:
 - the demo's frames per second without output (no cache, glTF, USD or EXR);
 - the empty box's whole step over the plain-numba transfer loop's
   (`reference_transfers.py`, P2G + G2P + RK2 without pressure, timed on the same
-  particles in the same process).
+  particles in the same process, right after each step: the median of the steps'
+  ratios, in each of the four boxes).
 
 Each run is timed after a one-frame warm-up in the same process (the compiled kernels
 loaded), from the run's own stage clock: the wind's stages (`bench_flip.WIND_STAGES`)
@@ -146,36 +148,38 @@ def _stages(run: dict) -> str:
 
 
 def measure() -> dict:
-    """Every run of the table: an empty box, then the demo at 2 and 1 threads; another
-    empty box, then the stand at 2 and 1 threads. Each coupled run is compared with the
-    box timed just before it (the host's speed moved 1.6x between two boxes of one run)."""
+    """Every run of the table: for the demo, then the stand, an empty box, the run on 2
+    and on 1 thread, and another empty box; the demo's box with its wind physics too.
+    Each coupled run is compared with the quicker of the boxes around it (the host's
+    speed moved a box's median by 1.5x between two boxes of one run)."""
     runs = {}
+    box = [list(BOX), 20]
     for name, path, seconds in (
         ("demo", DEMO_CONFIG, DEMO_SECONDS),
         ("stand18", STAND_CONFIG, STAND_SECONDS),
     ):
-        runs["box", name] = _in_process("box", [list(BOX), 10], 2)
+        before = _in_process("box", box, 2)
         if name == "demo":
-            runs["budget box"] = _in_process("budget_box", [list(BOX), 10], 2)
+            runs["budget box"] = _in_process("budget_box", box, 2)
         for threads in (2, 1):
             runs[name, threads] = _in_process("frame", [str(path), seconds], threads)
+        after = _in_process("box", box, 2)
+        runs["box", name] = min(before, after, key=lambda r: r["ns_per_particle_step"])
+        runs["boxes", name] = (before, after)
     return runs
 
 
 def table(runs: dict) -> list[dict]:
     """The issue's rows from `measure`'s runs: (figure, value(s), target, holds). The
-    empty box's ratio to the reference is taken in each of its two runs (both must
-    hold)."""
+    empty box's step over the reference is the median of its steps' ratios, in each of
+    its four runs (all must hold)."""
     demo, demo1 = runs["demo", 2], runs["demo", 1]
     stand, stand1 = runs["stand18", 2], runs["stand18", 1]
 
     def wind_ratio(name):
         return _per_particle_step(runs[name, 2]) / runs["box", name]["ns_per_particle_step"]
 
-    def box_ratio(name):
-        box = runs["box", name]
-        return box["median_s"] * 1e3 / box["reference_ms"]
-
+    boxes = [*runs["boxes", "demo"], *runs["boxes", "stand18"]]
     rows = [
         ("stand18 wind step per particle-step / empty box's", [wind_ratio("stand18")],
          "<= 1.3", lambda v: v <= 1.3),
@@ -194,7 +198,7 @@ def table(runs: dict) -> list[dict]:
         ("demo, frames per second without output", [1.0 / demo["s_per_frame"]],
          f">= {REAL_TIME_FPS:.0f} (real time)", lambda v: v >= REAL_TIME_FPS),
         ("empty FLIP step / plain-numba transfer reference",
-         [box_ratio("demo"), box_ratio("stand18")], "<= 1.1", lambda v: v <= 1.1),
+         [b["step_over_reference"] for b in boxes], "<= 1.1", lambda v: v <= 1.1),
     ]  # fmt: skip
     return [
         {"figure": name, "values": values, "target": target,
@@ -220,19 +224,22 @@ def run() -> list[dict]:
             }
         )
     for name, box in (
-        ("demo", runs["box", "demo"]),
-        ("stand18", runs["box", "stand18"]),
-        ("demo (with its budget and closure)", runs["budget box"]),
+        ("before the demo runs", runs["boxes", "demo"][0]),
+        ("after the demo runs", runs["boxes", "demo"][1]),
+        ("before the stand18 runs", runs["boxes", "stand18"][0]),
+        ("after the stand18 runs", runs["boxes", "stand18"][1]),
+        ("with the demo's budget and closure", runs["budget box"]),
     ):
         out.append(
             {
-                "benchmark": f"issue 34: empty box {'x'.join(map(str, BOX))}, before the"
-                f" {name} runs, {box['particles']:,} particles, 2 threads",
+                "benchmark": f"issue 34: empty box {'x'.join(map(str, BOX))}, {name},"
+                f" {box['particles']:,} particles, 2 threads",
                 "median_s": box["median_s"],
                 "min_s": box["min_s"],
                 "repeats": box["repeats"],
                 "rate": f"{box['ns_per_particle_step']:.0f} ns/particle-step; reference"
-                f" {box['reference_ms']:.1f} ms; stages ms: "
+                f" {box['reference_ms']:.1f} ms (steps over it: median"
+                f" {box['step_over_reference']:.2f}); stages ms: "
                 + ", ".join(f"{k} {v:.1f}" for k, v in box["stages_ms"].items()),
                 "result": box,
             }

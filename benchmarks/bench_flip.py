@@ -122,6 +122,11 @@ def _box(shape, steps, changes, profile=None, speed=5.0) -> dict:
         "stages_ms": stage_ms,
         "transfers_ms": stage_ms["p2g"] + stage_ms["g2p+advection"],
         "reference_ms": reference_ms,
+        # each step over the reference step timed right after it: both see the same
+        # machine, so a slow minute moves neither this median nor the ratio's
+        "step_over_reference": statistics.median(
+            a / b for a, b in zip(times, ref_times, strict=True)
+        ),
         "peak_bytes": peak,
         "peak_bytes_per_particle": peak / n,
         "iterations": int(np.int64(flip.projection.last_iterations)),
