@@ -233,8 +233,9 @@ def close_particle_tke_slabs(
 def _face_flux_sum(q, b0, b1, b2, c, y_periodic, i, j, k):
     """div(nu grad q) h^2 at face (i, j, k) of component c's face grid q: per axis d the
     flux to the next face minus the flux from the previous, b_d the viscosity between
-    neighbours (`physics.closure.pair_viscosity`), added in `face_laplacian`'s order
-    (axis by axis; a periodic axis's two fluxes differenced first)."""
+    neighbours (`physics.closure.pair_viscosity`), added in the order of the numpy flux
+    differences it replaced (axis by axis; a periodic axis's two fluxes differenced
+    first; tests/test_fused_passes.py keeps them as the reference)."""
     n0, n1, n2 = q.shape
     acc = 0.0
     # x
