@@ -11,10 +11,10 @@ from treewind.kernels.closure import (
     canopy_tke_sources,
     cell_diffusion,
     eddy_viscosity,
+    face_laplacian_into,
     limit_length_scale,
 )
 from treewind.physics.closure import (
-    face_laplacian,
     friction_velocity,
     log_layer_sigma_eps,
     pair_viscosity,
@@ -25,8 +25,10 @@ from treewind.physics.wind import Profile
 
 def face_diffusion(q, nu, c, y_periodic, scale, out):
     """scale div(nu grad q) on the faces of component c, into out."""
-    between = [pair_viscosity(nu, c, d, y_periodic) for d in range(3)]
-    out[:] = scale * face_laplacian(q, between, c, y_periodic)
+    between = [np.ascontiguousarray(pair_viscosity(nu, c, d, y_periodic)) for d in range(3)]
+    laplacian = np.empty_like(q)
+    face_laplacian_into(q, *between, c, y_periodic, laplacian)
+    out[:] = scale * laplacian
 
 
 def test_cell_diffusion_conserves_and_spreads_as_the_heat_kernel():

@@ -289,8 +289,10 @@ def _laplacian_plane(q, b0, b1, b2, c, y_periodic, i, out):
 
 @njit(cache=True, parallel=True)
 def face_laplacian_into(q, b0, b1, b2, c, y_periodic, out):
-    """out (q.shape) = div(nu grad q) h^2 at the faces of component c's face grid q,
-    zero at the fixed faces (`_fixed_face`); b0, b1, b2 as in `diffuse_faces`."""
+    """out (q.shape) = div(nu grad q) h^2 ((m^2/s) (m/s)) at the faces of component c's
+    face grid q, zero at the fixed faces (`_fixed_face`: the inflow's u, the ground's
+    and sky's w, slip walls' v, the periodic duplicate of v); no flux leaves the box
+    except across periodic y. b0, b1, b2 as in `diffuse_faces`."""
     for i in prange(q.shape[0]):
         _laplacian_plane(q, b0, b1, b2, c, y_periodic, i, out)
 

@@ -70,7 +70,6 @@ from treewind.kernels.closure import (
     close_particle_tke_slabs,
     diffuse_faces,
     eddy_viscosity,
-    face_laplacian_into,
 )
 from treewind.kernels.threads import threads_for
 from treewind.kernels.turbulence import cell_strain, normal_strain_squared
@@ -151,7 +150,7 @@ def pair_viscosity(
 ) -> np.ndarray:
     """The viscosity between neighbouring faces of component c along axis d (m^2/s):
     along their own axis (d == c) the cell between them; across it, the mean of the
-    four cells around the edge between them. Shape: the pairs of `face_laplacian`.
+    four cells around the edge between them. Shape: the pairs of `kernels.closure.diffuse_faces`.
 
     log_wall (a rough ground under a log layer): the vertical pairs of u and v (the
     ground's shear) carry the factor h / (z_e ln(z_b / z_a)), z_a, z_b the two faces'
@@ -217,19 +216,6 @@ def horizontal_speeds(u1: np.ndarray, v1: np.ndarray, y_periodic: bool):
     else:
         u_at_v = np.concatenate([u_cells[:, :1], inner, u_cells[:, -1:]], axis=1)
     return np.hypot(u1, v_at_u), np.hypot(u_at_v, v1)
-
-
-def face_laplacian(q: np.ndarray, between: list, c: int, y_periodic: bool) -> np.ndarray:
-    """div(nu grad q) h^2 at the faces of component c (q its face grid), from the
-    viscosities between neighbours `between` (one per axis, `pair_viscosity`); zero at
-    the fixed faces (inflow u, ground and sky w, slip walls' v, the periodic duplicate
-    of v). No flux leaves the box except across periodic y. (m^2/s) (m/s).
-    (`kernels.closure.face_laplacian_into`.)"""
-    out = np.empty_like(q)
-    b0, b1, b2 = (np.ascontiguousarray(b, dtype=np.float64) for b in between)
-    with threads_for("closure_cells", q.size):
-        face_laplacian_into(q, b0, b1, b2, c, y_periodic, out)
-    return out
 
 
 class SubgridClosure:
